@@ -1,0 +1,150 @@
+"""One vehicle's autopilot: estimator -> commander -> navigator -> law.
+
+This is the vehicle code on top of the libraries (ArduPilot's layering):
+it owns one of each module, passes the typed topics between them on a
+simulation-time schedule, and exposes typed requests (arm, set mode,
+guided target, ...) that the MAVLink layer or an in-process scenario calls.
+No module reads another's internals; each only sees the topics handed to
+it here.
+
+Tick structure (one call of :meth:`Autopilot.on_sensor`, at the law's
+base rate, driven by the sensor sample's timestamp):
+
+1. estimator.update_imu(sample) -> VehicleState
+2. commander.update (at ``AP_NAV_RATE_HZ``) -> CommanderStatus
+3. navigator.update (same rate) -> NavOutput (setpoints, mission events)
+4. law.update -> ActuatorControls
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavpilot.commander.commander import Commander, CommanderStatus, GcsLinkStatus
+from mavpilot.estimation import Estimator
+from mavpilot.laws import make_law
+from mavpilot.models import VehicleConfig
+from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
+from mavpilot.navigation.mission import Mission
+from mavpilot.navigation.navigator import Navigator, NavOutput
+from mavpilot.params import ParamDef, ParamStore
+from mavpilot.scheduler import RateDivider
+from mavpilot.topics import ActuatorControls, ControlMode, GpsSample, SensorSample, VehicleState
+
+AUTOPILOT_PARAMS = [
+    ParamDef("AP_NAV_RATE_HZ", 10.0, 1.0, 50.0, "Hz",
+             "Rate of the commander and navigator (mode logic, mission, guidance)."),
+]
+
+
+@dataclass
+class AutopilotEvents:
+    """What happened since the last :meth:`Autopilot.pop_events` call."""
+
+    reached: list[int] = field(default_factory=list)  # mission seqs reached
+    messages: list[tuple[int, str]] = field(default_factory=list)  # (MAV_SEVERITY, text)
+
+
+class Autopilot:
+    """Wires one vehicle together. See the module docstring for the tick."""
+
+    def __init__(
+        self,
+        vehicle: VehicleConfig,
+        law: str | None = None,
+        params: ParamStore | None = None,
+        home: GeoOrigin = DEFAULT_HOME,
+    ) -> None:
+        self.vehicle = vehicle
+        self.kind = vehicle.kind
+        self.home = home
+        self.params = params if params is not None else ParamStore()
+        self.params.declare(AUTOPILOT_PARAMS)
+        self.params.declare(Estimator.param_defs())
+        self.params.declare(Commander.param_defs(self.kind))
+        self.params.declare(Navigator.param_defs(self.kind))
+        self.mission = Mission()
+        self.estimator = Estimator(self.params, origin=home)
+        self.commander = Commander(self.kind, self.params)
+        self.navigator = Navigator(self.kind, self.params, self.mission, home)
+        self.law = make_law(vehicle, law, self.params)
+        self.law_name = law or self.law.name
+        self._nav_div = RateDivider(self.params["AP_NAV_RATE_HZ"])
+        self.params.subscribe(self._on_rate_change, "AP_NAV_RATE_HZ")
+        self._n_act = len(vehicle.section("actuators", "names"))
+        self.gcs_link: GcsLinkStatus | None = None
+        self.state: VehicleState | None = None
+        self.status: CommanderStatus | None = None
+        self.nav: NavOutput | None = None
+        self.controls = ActuatorControls(0, np.zeros(self._n_act), False)
+        self.last_gps: GpsSample | None = None
+        self._last_mode: ControlMode | None = None
+        self._events = AutopilotEvents()
+
+    # -- sensor inputs ----------------------------------------------------
+    def on_gps(self, sample: GpsSample) -> None:
+        self.last_gps = sample
+        self.estimator.update_gps(sample)
+
+    def on_sensor(self, sample: SensorSample) -> ActuatorControls:
+        """One control tick; returns the actuator commands to send to the plant."""
+        t_us = sample.timestamp_us
+        self.estimator.update_imu(sample)
+        state = self.estimator.state()
+        self.state = state
+        if self.status is None or self._nav_div.due(t_us):
+            self._update_modes(t_us, state)
+        mode = self.status.control_mode
+        if self._mode_changed(mode):
+            self.law.reset(state)
+        self.controls = self.law.update(t_us, state, self.nav.trajectory, self.nav.attitude, mode)
+        return self.controls
+
+    def _update_modes(self, t_us: int, state: VehicleState) -> None:
+        nav_status = self.navigator.status() if self.nav is not None else None
+        self.status = self.commander.update(t_us, state, nav_status, self.gcs_link)
+        self.nav = self.navigator.update(t_us, state, self.status)
+        if self.nav.reached:
+            self._events.reached.extend(self.nav.reached)
+        self._events.messages.extend(self.commander.pop_messages())
+        self._events.messages.extend(self.navigator.pop_messages())
+
+    def _mode_changed(self, mode: ControlMode) -> bool:
+        last = self._last_mode
+        self._last_mode = mode
+        if last is None:
+            return True
+        return (last.armed, last.attitude, last.velocity, last.position, last.altitude) != (
+            mode.armed, mode.attitude, mode.velocity, mode.position, mode.altitude)
+
+    def _on_rate_change(self, _name: str, value: float) -> None:
+        self._nav_div = RateDivider(value)
+
+    # -- typed requests (MAVLink commands and scenarios call these) --------
+    def arm(self, arm: bool, force: bool = False) -> tuple[int, str]:
+        result = self.commander.request_arm(arm, force, self._now_us())
+        self._refresh()
+        return result
+
+    def set_mode(self, custom_mode: int) -> tuple[int, str]:
+        result = self.commander.request_mode(custom_mode, self._now_us())
+        self._refresh()
+        return result
+
+    def pop_events(self) -> AutopilotEvents:
+        ev, self._events = self._events, AutopilotEvents()
+        return ev
+
+    @property
+    def base_rate_hz(self) -> float:
+        return self.law.base_rate_hz
+
+    def _now_us(self) -> int:
+        return self.state.timestamp_us if self.state is not None else 0
+
+    def _refresh(self) -> None:
+        """Re-run mode logic at once so a request takes effect this tick."""
+        if self.state is not None:
+            self._update_modes(self.state.timestamp_us, self.state)
