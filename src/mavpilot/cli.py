@@ -55,11 +55,66 @@ def _add_design(sub) -> None:
         q.set_defaults(func=_handler(target))
 
 
+def _add_sitl(sub) -> None:
+    p = sub.add_parser("sitl", help="start a SITL plant and an autopilot, ready for ground stations",
+                       description="Start the plant process and the autopilot process and supervise both. "
+                                   "By default the autopilot sends to udp 127.0.0.1:14550 and 127.0.0.1:14540+N "
+                                   "and serves MAVLink on tcp 5760+10N.")
+    p.add_argument("--vehicle", default="heli", help="heli, elevon, or a vehicle .toml path")
+    p.add_argument("--law", default=None, help="heli: cascaded | lqg; elevon: designed | field")
+    p.add_argument("--speedup", type=float, default=1.0, help="times real time; 0 = as fast as possible")
+    p.add_argument("--instance", type=int, default=0, help="instance number N (port offsets)")
+    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id of instance 0 (instance N gets sysid+N)")
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT", help="home position (default: CMAC, Canberra)")
+    p.add_argument("--seed", type=int, default=1, help="seed for every noise source")
+    p.add_argument("--out", action="append", default=[], metavar="ADDR",
+                   help="extra ground-station link (udpout:H:P, udpin:H:P, tcp:H:P, tcpin:H:P, serial:DEV:BAUD)")
+    p.add_argument("--no-default-outs", action="store_true", help="do not send to 14550/14540")
+    _add_world_options(p)
+    p.add_argument("--params", default=None, metavar="FILE", help="parameter file to load at start")
+    p.add_argument("--tlog-dir", default=None, metavar="DIR", help="write one .tlog per ground-station link here")
+    p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key for ground-station links")
+    p.add_argument("--verbose", "-v", action="store_true", help="echo both processes' logs")
+    p.set_defaults(func=_handler("mavpilot.sitl_launcher:main"))
+
+
+def _add_world_options(p) -> None:
+    p.add_argument("--wind", default=None, metavar="SPEED,DIR", help="steady wind m/s from DIR degrees")
+    p.add_argument("--gusts", type=float, default=None, metavar="M_S", help="random gusts up to this speed")
+    p.add_argument("--turbulence", default=None, choices=["light", "moderate", "severe"], help="Dryden turbulence")
+    p.add_argument("--gps-outage", default=None, metavar="T0:T1", help="no GPS fix from T0 to T1 s (sim time)")
+    p.add_argument("--start", default=None, choices=["ground", "airborne"],
+                   help="heli default: ground; wing: airborne (hand launch)")
+    p.add_argument("--alt", type=float, default=None, help="airborne start altitude above home (m)")
+    p.add_argument("--no-noise", action="store_true", help="perfect sensors")
+
+
+def _add_autopilot(sub) -> None:
+    p = sub.add_parser("autopilot", help="run the autopilot process (estimator, laws, modes, MAVLink)",
+                       description="The autopilot: connects to a simulator or a flight board and serves ground stations.")
+    p.add_argument("--vehicle", default="heli", help="heli, elevon, or a vehicle .toml path")
+    p.add_argument("--law", default=None, help="heli: cascaded | lqg; elevon: designed | field")
+    p.add_argument("--sim", default="tcp:127.0.0.1:4560", metavar="ADDR",
+                   help="plant link: tcp:HOST:PORT (SITL) or serial:DEVICE:BAUD (a flight board over HIL)")
+    p.add_argument("--out", action="append", default=[], metavar="ADDR",
+                   help="ground-station link; repeat for several (udpout:H:P, udpin:H:P, tcp:H:P, tcpin:H:P, serial:DEV:BAUD)")
+    p.add_argument("--serial", default=None, metavar="DEVICE", help="ground-station/telemetry radio on a serial device")
+    p.add_argument("--baud", type=int, default=57600, help="baud rate for --serial")
+    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT", help="home / estimator origin")
+    p.add_argument("--params", default=None, metavar="FILE", help="parameter file to load at start")
+    p.add_argument("--tlog-dir", default=None, metavar="DIR", help="write one .tlog per ground-station link here")
+    p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key for ground-station links")
+    p.set_defaults(func=_handler("mavpilot.process:main"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mavpilot", description="mavpilot: a MAVLink-speaking SITL autopilot for a miniature helicopter and an elevon flying wing.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_fly(sub)
     _add_design(sub)
+    _add_sitl(sub)
+    _add_autopilot(sub)
     return parser
 
 

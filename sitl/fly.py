@@ -1,0 +1,187 @@
+"""``mavpilot fly``: plant, sensors, estimator, commander, navigator and law in one process.
+
+The same :class:`mavpilot.autopilot.Autopilot` that the MAVLink process
+runs is fed sensor samples from :class:`sitl.world.World` in lockstep on
+simulation time; truth is used only for scoring. Before the scenario
+starts the autopilot runs for ``PRIME_S`` seconds with the plant frozen,
+as a real autopilot boots and aligns before take-off, so its estimator has
+converged and has a GPS fix when the scenario's first request arrives.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavpilot.autopilot import Autopilot
+from mavpilot.laws import law_class
+from mavpilot.models import VehicleConfig, load_vehicle
+from sitl.metrics import FlightRecorder, score
+from sitl.scenarios import Scenario, get_scenario, mission_items
+from sitl.world import World
+
+PRIME_S = 3.0
+
+
+@dataclass
+class FlightResult:
+    """Metrics of one flight and its full record."""
+
+    vehicle: str
+    law: str
+    scenario: str
+    seed: int
+    metrics: dict[str, float]
+    recorder: FlightRecorder
+    reached: list[int] = field(default_factory=list)
+    messages: list[str] = field(default_factory=list)
+    crashed: bool = False
+    crash_reason: str = ""
+
+
+def fly(
+    vehicle: VehicleConfig | str,
+    law: str | None,
+    scenario: Scenario | str,
+    duration_s: float | None = None,
+    seed: int = 1,
+    noise: bool = True,
+    param_overrides: dict[str, float] | None = None,
+) -> FlightResult:
+    """Fly one scenario and score it. See the module docstring."""
+    vehicle = load_vehicle(vehicle) if isinstance(vehicle, str) else vehicle
+    if isinstance(scenario, str):
+        scenario = get_scenario(vehicle.kind, scenario)
+    _, law_name = law_class(vehicle, law)
+    duration_s = scenario.duration_s if duration_s is None else float(duration_s)
+
+    world = World(vehicle, seed=seed, start=scenario.start, wind=scenario.wind,
+                  sensors=scenario.sensors, noise=noise)
+    ap = Autopilot(vehicle, law_name, home=world.home)
+    for name, value in (param_overrides or {}).items():
+        ap.params.set(name, value)
+    if scenario.mission:
+        ap.mission.replace_all(mission_items(scenario, world.home))
+
+    dt_s = 1.0 / ap.base_rate_hz
+    dt_us = int(round(dt_s * 1e6))
+    prime_steps = int(round(PRIME_S / dt_s))
+    n_steps = int(round(duration_s / dt_s))
+    names = list(vehicle.section("actuators", "names"))
+    rec = FlightRecorder(n_steps, len(names))
+    script = sorted(scenario.script, key=lambda e: e[0])
+    next_action = 0
+    reached: list[int] = []
+    messages: list[str] = []
+
+    def tick(k: int, step_plant: bool) -> None:
+        t_us = k * dt_us
+        imu, gps = world.sample_sensors(t_us)
+        if gps is not None:
+            ap.on_gps(gps)
+        controls = ap.on_sensor(imu)
+        if step_plant:
+            world.step(controls.controls, controls.armed, dt_s)
+
+    for k in range(prime_steps):
+        world.hold(k * dt_us)
+        tick(k, step_plant=False)
+    for k in range(n_steps):
+        t_s = k * dt_s
+        while next_action < len(script) and script[next_action][0] <= t_s + 1e-9:
+            _, action, kwargs = script[next_action]
+            _run_action(ap, action, kwargs, messages)
+            next_action += 1
+        tick(prime_steps + k, step_plant=True)
+        ev = ap.pop_events()
+        reached.extend(ev.reached)
+        messages.extend(text for _, text in ev.messages)
+        rec.record(t_s, world.truth, ap.state, ap.nav, ap.controls, ap.status.control_mode)
+        if world.truth.crashed:
+            break
+
+    metrics = score(rec, scenario.measure_from_s, names)
+    metrics.update(_scenario_metrics(scenario, rec, reached, ap))
+    truth = world.truth
+    metrics["crashed"] = float(truth.crashed)
+    return FlightResult(vehicle.name, law_name, scenario.name, seed, metrics, rec, reached,
+                        messages, bool(truth.crashed), truth.crash_reason)
+
+
+def _run_action(ap: Autopilot, action: str, kwargs: dict, messages: list[str]) -> None:
+    if action == "arm":
+        result, reason = ap.arm(True, force=kwargs.get("force", False))
+    elif action == "mode":
+        result, reason = ap.set_mode(kwargs["mode"])
+    else:
+        raise ValueError(f"unknown scenario action {action!r}")
+    if result != 0:
+        messages.append(f"{action} {kwargs} refused: {reason}")
+
+
+def _scenario_metrics(s: Scenario, rec: FlightRecorder, reached: list[int], ap: Autopilot) -> dict:
+    idx = rec.window(s.measure_from_s)
+    out: dict[str, float] = {}
+    if idx.size == 0:
+        return out
+    if s.name == "circle" and s.kind == "helicopter":
+        sp = rec.pos_sp[idx, :2]
+        ok = np.all(np.isfinite(sp), axis=1)
+        centre = sp[ok].mean(axis=0)
+        radius = np.linalg.norm(sp[ok] - centre, axis=1).mean()
+        dist = np.linalg.norm(rec.pos_true[idx, :2] - centre, axis=1)
+        out["circle_radius_m"] = float(radius)
+        out["cross_track_max_m"] = float(np.max(np.abs(dist - radius)))
+        out["cross_track_rms_m"] = float(np.sqrt(np.mean((dist - radius) ** 2)))
+    if s.kind == "fixed_wing":
+        alt = -rec.pos_true[idx, 2]
+        alt_sp = -rec.pos_sp[idx, 2]
+        ok = np.isfinite(alt_sp)
+        if ok.any():
+            out["alt_err_max_m"] = float(np.max(np.abs(alt[ok] - alt_sp[ok])))
+        out["alt_min_m"] = float(np.min(alt))
+        out["airspeed_mean_m_s"] = float(np.nanmean(rec.airspeed_true[idx]))
+        n_wp = sum(1 for it in ap.mission.items if it.is_nav) - (1 if ap.mission.first_flown_seq() else 0)
+        out["waypoints_total"] = float(n_wp)
+        out["waypoints_reached"] = float(len(set(reached)))
+    if s.sensors.get("gps_outages_s"):
+        t0, t1 = s.sensors["gps_outages_s"][0]
+        w = rec.window(t0, min(t1, t0 + 30.0))
+        att = np.degrees(np.abs(rec.euler_true[w, :2]))
+        out["outage_att_max_deg"] = float(att.max()) if w.size else math.nan
+        out["outage_alt_change_m"] = float(np.ptp(rec.pos_true[w, 2])) if w.size else math.nan
+    return out
+
+
+# -- CLI ---------------------------------------------------------------------
+def main(args) -> int:
+    from mavpilot.cli import CliError
+
+    vehicle = load_vehicle(args.vehicle)
+    try:
+        result = fly(vehicle, args.law, args.scenario, args.duration, args.seed, noise=not args.no_noise)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if args.plots:
+        from sitl.fly_plots import plot_flight
+
+        for path in plot_flight(result, args.plots):
+            print(f"wrote {path}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"vehicle": result.vehicle, "law": result.law, "scenario": result.scenario,
+                          "seed": result.seed, "crashed": result.crashed,
+                          "crash_reason": result.crash_reason, "reached": result.reached,
+                          "messages": result.messages, "metrics": result.metrics}, indent=2))
+    else:
+        print(f"{result.vehicle} / {result.law} / {result.scenario} (seed {result.seed})")
+        for key, value in result.metrics.items():
+            print(f"  {key:28s} {value:10.4g}")
+        for text in result.messages:
+            print(f"  message: {text}")
+        if result.crashed:
+            print(f"  CRASHED: {result.crash_reason}")
+    return 1 if result.crashed else 0

@@ -1,0 +1,146 @@
+"""Named flight scenarios for ``mavpilot fly`` (and the SITL tests).
+
+A scenario is data: where the vehicle starts, the weather, sensor faults,
+a script of typed requests to the autopilot at given simulation times, and
+the window over which the flight is scored. The script uses the same
+requests a ground station would send over MAVLink (arm, set mode, guided
+target, mission), so the in-process flight exercises the real commander
+and navigator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from mavpilot.navigation import mission as ms
+
+# ArduCopter / ArduPlane mode numbers used by the scripts.
+COPTER_GUIDED, COPTER_LOITER, COPTER_CIRCLE, COPTER_AUTO = 4, 5, 7, 3
+PLANE_AUTO, PLANE_LOITER = 10, 12
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scenario. ``script`` entries are (t_s, action, kwargs)."""
+
+    name: str
+    kind: str
+    duration_s: float
+    description: str
+    start: dict[str, Any] = field(default_factory=dict)
+    wind: dict[str, Any] = field(default_factory=dict)
+    sensors: dict[str, Any] = field(default_factory=dict)
+    script: tuple[tuple[float, str, dict[str, Any]], ...] = ()
+    measure_from_s: float = 0.0
+    mission: tuple[dict[str, Any], ...] = ()
+
+
+def _copter_hover_start(alt_m: float = 10.0, **extra) -> dict[str, Any]:
+    return {"airborne": True, "alt_m": alt_m, **extra}
+
+
+def _wing_waypoint_mission() -> tuple[dict[str, Any], ...]:
+    """Climb to 120 m and fly a path with right and left turns (metres N/E of home)."""
+    legs = [(600, 0), (600, 700), (1300, 700), (1300, -200), (300, -600), (0, 0)]
+    items = [dict(command=ms.NAV_WAYPOINT, frame=ms.FRAME_GLOBAL, north_m=0, east_m=0, alt_m=0)]
+    for n, e in legs:
+        items.append(dict(command=ms.NAV_WAYPOINT, frame=ms.FRAME_GLOBAL_RELATIVE_ALT_INT,
+                          north_m=n, east_m=e, alt_m=120.0, param2=40.0))
+    return tuple(items)
+
+
+SCENARIOS: dict[tuple[str, str], Scenario] = {}
+
+
+def _add(s: Scenario) -> None:
+    SCENARIOS[(s.kind, s.name)] = s
+
+
+_add(Scenario(
+    "hover", "helicopter", 70.0,
+    "Hover at 10 m in LOITER for a minute: GPS noise, IMU noise/bias, gusts up to 1 m/s.",
+    start=_copter_hover_start(),
+    wind={"gusts_max_m_s": 1.0},
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": COPTER_LOITER})),
+    measure_from_s=10.0,
+))
+_add(Scenario(
+    "gust-recovery", "helicopter", 20.0,
+    "The seed's simulation case: hover disturbed by a 1 m/s rightward speed at t = 0.",
+    start=_copter_hover_start(vel_body_m_s=(0.0, 1.0, 0.0)),
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": COPTER_LOITER})),
+    measure_from_s=0.0,
+))
+_add(Scenario(
+    "circle", "helicopter", 75.0,
+    "CIRCLE mode: a 10 m radius circle around the point 10 m ahead.",
+    start=_copter_hover_start(),
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": COPTER_LOITER}),
+            (5.0, "mode", {"mode": COPTER_CIRCLE})),
+    measure_from_s=20.0,
+))
+_add(Scenario(
+    "gps-loss", "helicopter", 60.0,
+    "Hover in LOITER; GPS lost from t = 10 s for 40 s: attitude-only fall-back with baro altitude hold.",
+    start=_copter_hover_start(),
+    sensors={"gps_outages_s": ((10.0, 50.0),)},
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": COPTER_LOITER})),
+    measure_from_s=10.0,
+))
+_add(Scenario(
+    "waypoints", "fixed_wing", 480.0,
+    "The field mission: engaged at 60 m, climb to 120 m, waypoints with right and left turns.",
+    start={"airborne": True, "alt_m": 60.0},
+    mission=_wing_waypoint_mission(),
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_AUTO})),
+    measure_from_s=60.0,
+))
+_add(Scenario(
+    "turbulence", "fixed_wing", 240.0,
+    "Level flight at 120 m through moderate Dryden turbulence, loitering over home.",
+    start={"airborne": True, "alt_m": 120.0},
+    wind={"turbulence": "moderate"},
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_LOITER})),
+    measure_from_s=30.0,
+))
+_add(Scenario(
+    "circle", "fixed_wing", 240.0,
+    "LOITER over home at 120 m.",
+    start={"airborne": True, "alt_m": 120.0},
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_LOITER})),
+    measure_from_s=60.0,
+))
+_add(Scenario(
+    "gps-loss", "fixed_wing", 240.0,
+    "Waypoint flight; GPS lost from t = 60 s for 60 s: heading and baro altitude hold.",
+    start={"airborne": True, "alt_m": 120.0},
+    mission=_wing_waypoint_mission(),
+    sensors={"gps_outages_s": ((60.0, 120.0),)},
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_AUTO})),
+    measure_from_s=60.0,
+))
+
+
+def get_scenario(kind: str, name: str) -> Scenario:
+    try:
+        return SCENARIOS[(kind, name)]
+    except KeyError:
+        names = sorted(n for k, n in SCENARIOS if k == kind)
+        raise ValueError(f"no scenario {name!r} for a {kind}: choose one of {', '.join(names)}") from None
+
+
+def mission_items(s: Scenario, home) -> list[ms.MissionItem]:
+    """The scenario's mission as MissionItems (positions given in metres from home)."""
+    from mavpilot.navigation.geodesy import ned_to_lla
+
+    items = []
+    for i, d in enumerate(s.mission):
+        lat, lon, _ = ned_to_lla((d["north_m"], d["east_m"], 0.0), home)
+        alt = home.alt_m if d["frame"] == ms.FRAME_GLOBAL else d["alt_m"]
+        items.append(ms.MissionItem(
+            seq=i, frame=d["frame"], command=d["command"], param1=d.get("param1", 0.0),
+            param2=d.get("param2", 0.0), param3=d.get("param3", 0.0),
+            param4=d.get("param4", 0.0),
+            x=int(round(lat * 1e7)), y=int(round(lon * 1e7)), z=float(alt)))
+    return items
