@@ -1,0 +1,290 @@
+"""Design functions and shared pieces of the two helicopter laws.
+
+Everything a law computes when its parameters change lives here as pure
+functions of the vehicle model, so ``mavpilot design heli`` calls exactly
+the same code. States and inputs are found by name in the vehicle file
+(``u v p q phi theta a_s b_s w r r_fb``; ``d_lat d_lon d_col d_ped``).
+
+Reduced attitude model (cascaded law)
+------------------------------------
+The seed identifies a second-order servo-to-attitude model "ignoring the
+flapping angles a_s, b_s and using the servo inputs as the direct input".
+From the 11-state model we get it by residualising the flapping: setting
+``a_s' = b_s' = 0`` gives ``[a_s, b_s] = -A_ff^-1 (A_fs x + B_f u)``, which
+substituted into the p, q rows yields ``x_att' = A_r x_att + B_r [d_lat, d_lon]``
+with ``x_att = [phi, theta, p, q]``. The translational states u, v (and
+their weak coupling into p, q) are dropped: they belong to the outer loop.
+The inner LQR is designed on this model but always checked on the full
+11-state plant, where the flapping lag is present (see
+:func:`cascaded_closed_loop`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mavpilot.control import statespace as ss
+
+STATES = ("u", "v", "p", "q", "phi", "theta", "a_s", "b_s", "w", "r", "r_fb")
+INPUTS = ("d_lat", "d_lon", "d_col", "d_ped")
+
+
+def model(vehicle) -> tuple[np.ndarray, np.ndarray, dict[str, int], dict[str, int]]:
+    """(A, B, state index by name, input index by name) of a helicopter vehicle."""
+    A, B, states, inputs = vehicle.state_space()
+    si = {n: i for i, n in enumerate(states)}
+    ii = {n: i for i, n in enumerate(inputs)}
+    missing = [n for n in STATES if n not in si] + [n for n in INPUTS if n not in ii]
+    if missing:
+        raise ss.DesignError(f"{vehicle.path}: helicopter model lacks {missing}")
+    return A, B, si, ii
+
+
+# -- cascaded law: attitude and yaw ------------------------------------------
+@dataclass(frozen=True)
+class AttitudeDesign:
+    """Inner roll/pitch LQR: ``[d_lat, d_lon] = F [phi, theta, p, q] + G [phi_ref, theta_ref]``."""
+
+    Ar: np.ndarray
+    Br: np.ndarray
+    F: np.ndarray
+    G: np.ndarray
+    poles_z: np.ndarray
+    dt: float
+
+
+def design_attitude(A, B, si, ii, q_att: float, q_rate: float, r_cyc: float,
+                    dt: float) -> AttitudeDesign:
+    """Discrete LQR with tracking on the residualised [phi, theta, p, q] model."""
+    slow = [si["phi"], si["theta"], si["p"], si["q"]]
+    Ar, Br = ss.residualize(A, B[:, [ii["d_lat"], ii["d_lon"]]], slow, [si["a_s"], si["b_s"]])
+    Ad, Bd = ss.discretize(Ar, Br, dt)
+    F, _, poles = ss.lqr(Ad, Bd, np.diag([q_att, q_att, q_rate, q_rate]),
+                         np.diag([r_cyc, r_cyc]), dt=dt)
+    G = ss.tracking_matrix(Ad, Bd, np.eye(4)[:2], F, dt=dt)
+    return AttitudeDesign(Ar, Br, F, G, poles, dt)
+
+
+def yaw_subsystem(A, B, si, ii) -> tuple[np.ndarray, np.ndarray]:
+    """Yaw model ``[psi, r, r_fb]`` with input d_ped (psi integrates r)."""
+    r, fb = si["r"], si["r_fb"]
+    Ay = np.zeros((3, 3))
+    Ay[0, 1] = 1.0
+    Ay[1:, 1:] = A[np.ix_([r, fb], [r, fb])]
+    By = np.array([[0.0], [B[r, ii["d_ped"]]], [B[fb, ii["d_ped"]]]])
+    return Ay, By
+
+
+def design_yaw(A, B, si, ii, poles) -> np.ndarray:
+    """Gains ``[k_psi, k_r, k_fb]`` on ``[psi - psi_ref, r, r_fb]`` placing ``poles`` (s-plane)."""
+    Ay, By = yaw_subsystem(A, B, si, ii)
+    return ss.place(Ay, By, poles).ravel()
+
+
+def yaw_gyro_observer(A, B, si, ii, pole: float, dt: float) -> ss.ReducedObserver:
+    """Discrete reduced observer of the gyro state r_fb from measured psi, r."""
+    Ay, By = yaw_subsystem(A, B, si, ii)
+    Ad, Bd = ss.discretize(Ay, By, dt)
+    return ss.reduced_observer(Ad, Bd, [0, 1], poles=[math.exp(pole * dt)], dt=dt)
+
+
+# -- LQG law ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class LqgDesign:
+    """Discrete LQR ``u = F x + G ref`` on ``states`` with a reduced observer."""
+
+    states: tuple[int, ...]  # plant indices of the design's state vector
+    tracked: tuple[str, ...]
+    F: np.ndarray
+    G: np.ndarray
+    observer: ss.ReducedObserver
+    poles_z: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+    dt: float
+
+
+def design_lqg(A, B, si, weights: dict[str, float], r_weights: tuple[float, float, float],
+               obs_poles_s, dt: float, tracked=("u", "v", "w", "r"),
+               drop=()) -> LqgDesign:
+    """LQR on the model without ``drop`` states, tracking ``tracked``, observer for a_s, b_s, r_fb.
+
+    ``weights`` maps state name -> Q diagonal entry; ``r_weights`` are
+    (cyclic, collective, pedal) input weights; ``obs_poles_s`` are three
+    s-plane observer poles, mapped to z with ``exp(s dt)``.
+    """
+    keep = [si[n] for n in STATES if n not in drop]
+    names = [n for n in STATES if n not in drop]
+    Ad, Bd = ss.discretize(A[np.ix_(keep, keep)], B[keep, :], dt)
+    Q = np.diag([float(weights[n]) for n in names])
+    rc, rcol, rped = r_weights
+    F, _, poles = ss.lqr(Ad, Bd, Q, np.diag([rc, rc, rcol, rped]), dt=dt)
+    C = np.eye(len(keep))[[names.index(n) for n in tracked]]
+    G = ss.tracking_matrix(Ad, Bd, C, F, dt=dt)
+    measured = [j for j, n in enumerate(names) if n not in ("a_s", "b_s", "r_fb")]
+    zp = np.exp(np.asarray(obs_poles_s, complex) * dt)
+    obs = ss.reduced_observer(Ad, Bd, measured, poles=zp, dt=dt)
+    return LqgDesign(tuple(keep), tuple(tracked), F, G, obs, poles, Ad, Bd, dt)
+
+
+# -- shared runtime helpers ------------------------------------------------------
+def wrap_pi(angle: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def ned_to_body(euler, vec) -> tuple[float, float, float]:
+    """Rotate an NED vector into the body frame (3-2-1 Euler angles, rad)."""
+    cr, sr = math.cos(euler[0]), math.sin(euler[0])
+    cp, sp = math.cos(euler[1]), math.sin(euler[1])
+    cy, sy = math.cos(euler[2]), math.sin(euler[2])
+    n, e, d = float(vec[0]), float(vec[1]), float(vec[2])
+    x = cp * cy * n + cp * sy * e - sp * d
+    y = (sr * sp * cy - cr * sy) * n + (sr * sp * sy + cr * cy) * e + sr * cp * d
+    z = (cr * sp * cy + sr * sy) * n + (cr * sp * sy - sr * cy) * e + cr * cp * d
+    return x, y, z
+
+
+def read_state(state) -> tuple[list, list, list, list]:
+    """(euler, rates, vel_ned, pos_ned) as float lists; ValueError on a bad valid field.
+
+    Attitude and rates are always needed. Velocity, horizontal position and
+    altitude are checked only when the estimator flags them valid.
+    """
+    e, w = state.euler_rad.tolist(), state.rate_body_rad_s.tolist()
+    v, p = state.vel_ned_m_s.tolist(), state.pos_ned_m.tolist()
+    total = e[0] + e[1] + e[2] + w[0] + w[1] + w[2]
+    if state.velocity_valid:
+        total += v[0] + v[1] + v[2]
+    if state.position_valid:
+        total += p[0] + p[1]
+    if state.altitude_valid:
+        total += p[2]
+    if not math.isfinite(total):  # the cheap test first; name the field only on failure
+        for name, arr, used in (("euler_rad", e, True), ("rate_body_rad_s", w, True),
+                                ("vel_ned_m_s", v, state.velocity_valid),
+                                ("pos_ned_m", p[:2], state.position_valid),
+                                ("pos_ned_m[2]", p[2:], state.altitude_valid)):
+            if used and not all(math.isfinite(x) for x in arr):
+                raise ValueError(f"VehicleState.{name} = {arr} is not finite")
+    return e, w, v, p
+
+
+def check_dt(t_us: int, last_us: int | None, nominal_s: float) -> float:
+    """The step in s since ``last_us``, guarded like PX4's controllers.
+
+    Time going backwards is an error; a first call, a repeated timestamp or a
+    gap over 5 nominal periods (a pause) uses the nominal period.
+    """
+    if last_us is None:
+        return nominal_s
+    d = (t_us - last_us) * 1e-6
+    if d < 0:
+        raise ValueError(f"t_us went backwards: {t_us} after {last_us}")
+    if d == 0 or d > 5.0 * nominal_s:
+        return nominal_s
+    return d
+
+
+def param_table(vehicle, section: str, rows, safety: bool = True) -> list:
+    """ParamDefs from ``(NAME, toml_key, min, max, unit, description)`` rows.
+
+    Defaults come from ``[laws.<section>]`` of the vehicle file; with
+    ``safety`` the shared output-limit parameters ``HELI_SMIN_*`` /
+    ``HELI_SMAX_*`` are added with defaults from ``[actuators].safety_min/max``.
+    """
+    from mavpilot.models import VehicleFileError
+    from mavpilot.params import ParamDef
+
+    table = vehicle.section("laws", section)
+    defs = []
+    for name, key, lo, hi, unit, text in rows:
+        if key not in table:
+            raise VehicleFileError(f"{vehicle.path}: [laws.{section}] has no {key!r}")
+        defs.append(ParamDef(name, float(table[key]), lo, hi, unit, text))
+    if safety:
+        act = vehicle.section("actuators")
+        lo_d = act.get("safety_min", act["min"])
+        hi_d = act.get("safety_max", act["max"])
+        for i, ch in enumerate(("LAT", "LON", "COL", "PED")):
+            defs.append(ParamDef(f"HELI_SMIN_{ch}", float(lo_d[i]), -1.0, 0.0, "",
+                                 f"lower safety limit of d_{ch.lower()} (normalised)"))
+            defs.append(ParamDef(f"HELI_SMAX_{ch}", float(hi_d[i]), 0.0, 1.0, "",
+                                 f"upper safety limit of d_{ch.lower()} (normalised)"))
+    return defs
+
+
+def safety_limits(params) -> tuple[list[float], list[float]]:
+    """(min, max) output limits per channel from the HELI_SMIN_/HELI_SMAX_ parameters."""
+    chans = ("LAT", "LON", "COL", "PED")
+    return ([params[f"HELI_SMIN_{c}"] for c in chans], [params[f"HELI_SMAX_{c}"] for c in chans])
+
+
+class OuterLoop:
+    """Position P + integrator in NED with velocity feed-forward and limits.
+
+    ``vel_ref = vel_ff + kp (pos_sp - pos) + ki * integral(pos_sp - pos)``.
+    NaN position components are not closed (their velocity comes from the
+    feed-forward alone, zero if that is NaN too). The integrator is clamped
+    to ``i_max`` m/s (anti-windup); the horizontal reference to ``v_xy_max``
+    and the vertical to ``v_z_max``.
+    """
+
+    __slots__ = ("kp_xy", "kp_z", "ki_xy", "ki_z", "i_max", "v_xy_max", "v_z_max", "integ")
+
+    def __init__(self) -> None:
+        self.integ = [0.0, 0.0, 0.0]
+        self.kp_xy = self.kp_z = self.ki_xy = self.ki_z = 0.0
+        self.i_max = self.v_xy_max = self.v_z_max = 1.0
+
+    def reset(self) -> None:
+        self.integ = [0.0, 0.0, 0.0]
+
+    def update(self, pos, pos_sp, vel_ff, dt: float, use_xy: bool, use_z: bool) -> list[float]:
+        ref = [0.0, 0.0, 0.0]
+        for k in range(3):
+            ff = float(vel_ff[k])
+            if math.isfinite(ff):
+                ref[k] = ff
+            sp = float(pos_sp[k])
+            if (use_xy if k < 2 else use_z) and math.isfinite(sp):
+                err = sp - float(pos[k])
+                kp, ki = (self.kp_xy, self.ki_xy) if k < 2 else (self.kp_z, self.ki_z)
+                i = self.integ[k] + ki * err * dt
+                self.integ[k] = i = min(max(i, -self.i_max), self.i_max)
+                ref[k] += kp * err + i
+        h = math.hypot(ref[0], ref[1])
+        if h > self.v_xy_max:
+            ref[0] *= self.v_xy_max / h
+            ref[1] *= self.v_xy_max / h
+        ref[2] = min(max(ref[2], -self.v_z_max), self.v_z_max)
+        return ref
+
+
+class ClimbRateFromAlt:
+    """Down velocity (m/s) from altitude samples: a first-order filtered difference.
+
+    Used in attitude-only flight, where the estimator's velocity is invalid
+    but its baro altitude is not. ``tau_s`` is the filter time constant.
+    """
+
+    __slots__ = ("tau_s", "_last", "vel_d")
+
+    def __init__(self, tau_s: float) -> None:
+        self.tau_s = tau_s
+        self._last = math.nan
+        self.vel_d = 0.0
+
+    def reset(self, down_m: float, vel_d: float = 0.0) -> None:
+        self._last = down_m
+        self.vel_d = vel_d
+
+    def update(self, down_m: float, dt: float) -> float:
+        if math.isfinite(self._last):
+            a = dt / (self.tau_s + dt)
+            self.vel_d += a * ((down_m - self._last) / dt - self.vel_d)
+        self._last = down_m
+        return self.vel_d
