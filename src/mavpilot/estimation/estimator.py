@@ -1,0 +1,380 @@
+"""The estimator facade: sensor samples in, :class:`VehicleState` out.
+
+Wires the attitude filter (:mod:`.attitude`) and the navigation filter
+(:mod:`.navigation`) together, owns the GPS/baro bookkeeping (origin,
+baro offset, innovation gates, glitch resets, loss timeout, airspeed dead
+reckoning) and reports health for the commander. Time is the samples'
+simulation timestamps; nothing here reads a clock.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned
+from mavpilot.params import ParamDef, ParamStore
+from mavpilot.topics import GpsSample, SensorSample, VehicleState
+
+from .attitude import GRAVITY_M_S2, AttitudeFilter
+from .health import EstimatorHealth, RejectionGate as _Gate
+from .navigation import NavFilter
+from .parameters import estimator_param_defs
+
+
+def _floats3(v) -> tuple[float, float, float]:
+    try:
+        a, b, c = v.tolist()  # ndarray: native floats, far cheaper than np.float64 math
+    except AttributeError:
+        a, b, c = v
+    return float(a), float(b), float(c)
+
+
+class Estimator:
+    """Attitude, velocity and position of the vehicle from its own sensors.
+
+    Parameters
+    ----------
+    params : ParamStore
+        Must already hold :meth:`param_defs`; changes are applied live.
+    origin : GeoOrigin or None
+        Home, the origin of ``pos_ned_m``. None: the first 3D fix becomes home.
+    """
+
+    #: gaps between IMU samples longer than this integrate only this long (s)
+    DT_MAX_S = 0.1
+    #: airspeed dead-reckoning fuse interval (s)
+    DR_PERIOD_S = 0.2
+
+    def __init__(self, params: ParamStore, origin: GeoOrigin | None = None) -> None:
+        if not isinstance(params, ParamStore):
+            raise TypeError(f"params must be a ParamStore, got {type(params).__name__}")
+        missing = [d.name for d in self.param_defs() if d.name not in params]
+        if missing:
+            raise ValueError(f"Estimator: parameters not declared in the store: {missing}")
+        if origin is not None and not isinstance(origin, GeoOrigin):
+            raise TypeError(f"origin must be a GeoOrigin or None, got {type(origin).__name__}")
+        self._params = params
+        self._given_origin = origin
+        self.att = AttitudeFilter()
+        self.nav = NavFilter()
+        self._load_params()
+        params.subscribe(self._on_param, prefix="EST_")
+        self.reset()
+
+    # -- parameters ------------------------------------------------------
+    @staticmethod
+    def param_defs() -> list[ParamDef]:
+        """Parameters the estimator reads (declare them before constructing)."""
+        return estimator_param_defs()
+
+    def _load_params(self) -> None:
+        p = self._params
+        a = self.att
+        a.kp_acc = p["EST_ATT_KP"]
+        a.ki = p["EST_ATT_KI"]
+        a.kp_mag = p["EST_MAG_KP"]
+        a.set_declination(math.radians(p["EST_MAG_DEC"]))
+        a.acc_tol = p["EST_ACC_TOL"]
+        a.bias_max_rad_s = math.radians(p["EST_BIAS_MAX"])
+        self._centrip = p["EST_CENTRIP"] >= 0.5
+        self.nav.set_noise(p["EST_ACC_NSE"], p["EST_ABIAS_NSE"])
+        self._gps_p_nse = p["EST_GPS_P_NSE"]
+        self._r_vel = p["EST_GPS_V_NSE"] ** 2
+        self._r_baro = p["EST_BARO_NSE"] ** 2
+        self._baro_tau_s = p["EST_BARO_TAU"]
+        self._gate = p["EST_GATE_SIG"]
+        self._glitch_us = int(p["EST_GLITCH_T"] * 1e6)
+        self._tout_us = int(p["EST_GPS_TOUT"] * 1e6)
+        self._r_dr = p["EST_DR_V_NSE"] ** 2
+        self._wind_tau_s = p["EST_WIND_TAU"]
+
+    def _on_param(self, name: str, value: float) -> None:
+        self._load_params()
+
+    # -- lifecycle ---------------------------------------------------------
+    def reset(self) -> None:
+        """Forget all estimates and counters. A home learnt from a fix is kept."""
+        origin = getattr(self, "_origin", None) or self._given_origin
+        self.att.reset()
+        self.nav = NavFilter(self._params["EST_ACC_NSE"], self._params["EST_ABIAS_NSE"])
+        self._origin = origin
+        self._ref_alt_m = origin.alt_m if origin is not None else math.nan
+        self._baro_offset_m = 0.0
+        self._baro_aligned = False  # offset set from GPS at least once
+        self._baro_m = math.nan
+        self._t_us = -1
+        self._r = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        self._have_fix = False
+        self._last_fix_us = -1
+        self._last_alt_us = -1
+        self._last_baro_us = -1
+        self._airspeed = math.nan
+        self._wind_ne = (0.0, 0.0)
+        self._last_dr_us = -1
+        self._dr_active = False
+        self._g_pos, self._g_vel, self._g_alt, self._g_baro = _Gate(), _Gate(), _Gate(), _Gate()
+        self._resets = 0
+        self._recoveries = 0
+        self._last_reset_us = -1
+        self._bad_imu = 0
+        self._cache: VehicleState | None = None
+
+    @property
+    def origin(self) -> GeoOrigin | None:
+        """Home in use (None until the first 3D fix when none was given)."""
+        return self._origin
+
+    # -- IMU ---------------------------------------------------------------
+    def update_imu(self, sample: SensorSample) -> None:
+        """Propagate with one IMU/mag/baro sample. Bad samples are dropped and counted."""
+        if not isinstance(sample, SensorSample):
+            raise TypeError(f"update_imu needs a SensorSample, got {type(sample).__name__}")
+        t = sample.timestamp_us
+        gx, gy, gz = _floats3(sample.gyro_body_rad_s)
+        fx, fy, fz = _floats3(sample.accel_body_m_s2)
+        mx, my, mz = _floats3(sample.mag_body_gauss)
+        if not math.isfinite(gx + gy + gz + fx + fy + fz):
+            self._bad_imu += 1
+            return
+        use_mag = math.isfinite(mx + my + mz)
+        att = self.att
+        self._cache = None
+        if not att.initialised:
+            att.initialise((fx, fy, fz), (mx, my, mz) if use_mag else None)
+            self._r = att.dcm()
+            self._t_us = t
+            self._baro_sample(sample.baro_alt_m, t, first=True)
+            return
+        dt = (t - self._t_us) * 1e-6
+        if not dt > 0.0:  # repeated or backwards timestamp
+            self._bad_imu += 1
+            return
+        if dt > self.DT_MAX_S:
+            dt = self.DT_MAX_S
+        self._t_us = t
+        self._airspeed = float(sample.airspeed_m_s)
+
+        r = self._r
+        vbx = vby = vbz = 0.0
+        if self._centrip:
+            # Airspeed first: omega x (Va, 0, 0) is exact in steady wind and, unlike
+            # R^T v_gps, does not feed a yaw error back into the tilt (see docs).
+            if self._airspeed > 3.0:
+                vbx = self._airspeed
+            elif self._have_fix:  # after a loss too: a dead-reckoned velocity beats none
+                vn, ve, vd = self.nav.vel_ned()
+                vbx = r[0] * vn + r[3] * ve + r[6] * vd  # R^T v
+                vby = r[1] * vn + r[4] * ve + r[7] * vd
+                vbz = r[2] * vn + r[5] * ve + r[8] * vd
+        att.update(gx, gy, gz, fx, fy, fz, mx, my, mz, dt, vbx, vby, vbz, use_mag)
+        self._r = r = att.dcm()
+        self.nav.predict(
+            r[0] * fx + r[1] * fy + r[2] * fz,
+            r[3] * fx + r[4] * fy + r[5] * fz,
+            r[6] * fx + r[7] * fy + r[8] * fz + GRAVITY_M_S2,
+            dt,
+        )
+        self._baro_sample(sample.baro_alt_m, t)
+        if self._have_fix and t - self._last_fix_us > self._tout_us:
+            self._dead_reckon(t)
+
+    def _baro_sample(self, baro_alt_m: float, t: int, first: bool = False) -> None:
+        baro = float(baro_alt_m)
+        if not math.isfinite(baro):
+            return
+        self._baro_m = baro
+        self._last_baro_us = t
+        if self._have_fix and not self._baro_aligned:  # first baro after the first fix
+            self._baro_offset_m = baro - (self._ref_alt_m - self.nav.x_d[0])
+            self._baro_aligned = True
+        if math.isnan(self._ref_alt_m):  # no home yet: altitude relative to the first sample
+            self._ref_alt_m = baro
+        z = self._ref_alt_m - (baro - self._baro_offset_m)
+        if first:
+            self.nav.reset_d(0, z, self._r_baro)
+            return
+        nav = self.nav
+        if nav.d_test(0, z, self._r_baro) <= self._gate:
+            nav.fuse_d(0, z, self._r_baro)
+            self._g_baro.accept()
+        elif self._g_baro.reject(t, self._glitch_us):
+            nav.reset_d(0, z, self._r_baro)
+
+    def _dead_reckon(self, t: int) -> None:
+        """GPS lost: fuse airspeed along the body x axis plus the last wind as NE velocity."""
+        a = self._airspeed
+        self._dr_active = a > 1.0
+        if not self._dr_active or t - self._last_dr_us < self.DR_PERIOD_S * 1e6:
+            return
+        self._last_dr_us = t
+        r = self._r
+        self.nav.fuse_ne(1, a * r[0] + self._wind_ne[0], a * r[3] + self._wind_ne[1], self._r_dr)
+
+    def _nav_ok(self, t: int) -> bool:
+        return self._have_fix and t - self._last_fix_us <= self._tout_us
+
+    # -- GPS ---------------------------------------------------------------
+    def update_gps(self, sample: GpsSample) -> None:
+        """Fuse one GPS fix. Fixes below 3D or with non-finite position are ignored
+        (the loss timeout then runs); each stream is gated separately."""
+        if not isinstance(sample, GpsSample):
+            raise TypeError(f"update_gps needs a GpsSample, got {type(sample).__name__}")
+        lat, lon, alt = float(sample.lat_deg), float(sample.lon_deg), float(sample.alt_m)
+        if sample.fix_type < 3 or not math.isfinite(lat + lon + alt):
+            return
+        t = sample.timestamp_us
+        self._cache = None
+        if self._origin is None:
+            self._origin = GeoOrigin(lat, lon, alt)
+            self._ref_alt_m = alt
+        pn, pe, pd = lla_to_ned(lat, lon, alt, self._origin).tolist()
+        vn, ve, vd = _floats3(sample.vel_ned_m_s)
+        vel_ok = math.isfinite(vn + ve + vd)
+        eph = float(sample.eph_m)
+        epv = float(sample.epv_m)
+        sig_h = max(self._gps_p_nse, eph if math.isfinite(eph) else 0.0)
+        sig_v = max(self._gps_p_nse, epv if math.isfinite(epv) else 0.0)
+        r_pos, r_alt, r_vel = sig_h * sig_h, sig_v * sig_v, self._r_vel
+        nav = self.nav
+        gate = self._gate
+
+        if not self._have_fix or t - self._last_fix_us > self._tout_us:
+            # First fix, or back after a loss: take GPS as it is (the gate is meaningless now).
+            if self._have_fix:
+                self._recoveries += 1
+                self._last_reset_us = t
+            else:
+                if math.isfinite(self._baro_m):  # align baro with GPS at the first fix
+                    self._baro_offset_m = self._baro_m - alt
+                    self._baro_aligned = True
+                    nav.reset_d(0, pd, self._r_baro)
+                else:
+                    nav.reset_d(0, pd, r_alt)
+            nav.reset_ne(0, pn, pe, r_pos)
+            if vel_ok:
+                nav.reset_ne(1, vn, ve, r_vel)
+                nav.reset_d(1, vd, r_vel)
+            self._have_fix = True
+            self._last_fix_us = self._last_alt_us = t
+            self._dr_active = False
+            for g in (self._g_pos, self._g_vel, self._g_alt):
+                g.accept()
+            return
+        self._last_fix_us = t
+        self._dr_active = False
+
+        if vel_ok:
+            if nav.ne_test(1, vn, ve, r_vel) <= gate and nav.d_test(1, vd, r_vel) <= gate:
+                nav.fuse_ne(1, vn, ve, r_vel)
+                nav.fuse_d(1, vd, r_vel)
+                self._g_vel.accept()
+                self._update_wind(vn, ve, t)
+            elif self._g_vel.reject(t, self._glitch_us):
+                nav.reset_ne(1, vn, ve, r_vel)
+                nav.reset_d(1, vd, r_vel)
+                self._count_reset(t)
+
+        if nav.ne_test(0, pn, pe, r_pos) <= gate:
+            nav.fuse_ne(0, pn, pe, r_pos)
+            self._g_pos.accept()
+        elif self._g_pos.reject(t, self._glitch_us):
+            nav.reset_ne(0, pn, pe, r_pos)
+            self._count_reset(t)
+
+        # GPS altitude only trims the baro offset (complementary: baro short term, GPS long term).
+        if math.isfinite(self._baro_m):
+            innov = pd - nav.x_d[0]
+            if nav.d_test(0, pd, r_alt) <= gate:
+                k = min(1.0, (t - self._last_alt_us) * 1e-6 / self._baro_tau_s)
+                self._baro_offset_m += k * innov
+                self._g_alt.accept()
+            elif self._g_alt.reject(t, self._glitch_us):
+                self._baro_offset_m += innov
+                nav.reset_d(0, pd, r_alt)
+                self._count_reset(t)
+            self._last_alt_us = t
+        else:
+            nav.fuse_d(0, pd, r_alt)
+
+    def _count_reset(self, t: int) -> None:
+        self._resets += 1
+        self._last_reset_us = t
+
+    def _update_wind(self, vn: float, ve: float, t: int) -> None:
+        a = self._airspeed
+        if not a > 1.0:
+            return
+        r = self._r
+        k = min(1.0, 0.2 / self._wind_tau_s)  # GPS at ~5 Hz; exactness is not needed here
+        wn, we = self._wind_ne
+        self._wind_ne = (wn + k * (vn - a * r[0] - wn), we + k * (ve - a * r[3] - we))
+
+    # -- outputs -----------------------------------------------------------
+    def state(self) -> VehicleState:
+        """The current estimate (cached until the next update)."""
+        if self._cache is not None:
+            return self._cache
+        t = max(self._t_us, self._last_fix_us, 0)
+        nav_ok = self._nav_ok(t)
+        alt_ok = (self._last_baro_us >= 0 and t - self._last_baro_us <= self._tout_us) or nav_ok
+        st = VehicleState(
+            timestamp_us=t,
+            euler_rad=np.array(self.att.euler()),
+            rate_body_rad_s=np.array(self.att.rate),
+            vel_ned_m_s=np.array(self.nav.vel_ned()),
+            pos_ned_m=np.array(self.nav.pos_ned()),
+            airspeed_m_s=self._airspeed,
+            attitude_valid=self.att.initialised,
+            velocity_valid=nav_ok,
+            position_valid=nav_ok,
+            altitude_valid=alt_ok,
+            on_ground=False,
+        )
+        self._cache = st
+        return st
+
+    @property
+    def gps_rejections(self) -> int:
+        """GPS position samples rejected by the innovation gate."""
+        return self._g_pos.count
+
+    @property
+    def last_glitch_us(self) -> int:
+        """Sim time of the last rejected GPS position, -1 if none."""
+        return self._g_pos.last_us
+
+    @property
+    def gyro_bias_rad_s(self) -> np.ndarray:
+        """Estimated gyro bias, body axes."""
+        return np.array(self.att.bias)
+
+    @property
+    def wind_ne_m_s(self) -> np.ndarray:
+        """Horizontal wind estimate (airspeed vehicles; zeros otherwise)."""
+        return np.array(self._wind_ne)
+
+    def health(self) -> EstimatorHealth:
+        """Counters and flags for the commander and telemetry."""
+        t = max(self._t_us, self._last_fix_us, 0)
+        s_h, s_v, s_vh, _ = self.nav.sigmas()
+        return EstimatorHealth(
+            timestamp_us=t,
+            gps_lost=not self._nav_ok(t),
+            gps_glitching=self._g_pos.active,
+            dead_reckoning=self._dr_active and not self._nav_ok(t),
+            gps_rejections=self._g_pos.count,
+            gps_vel_rejections=self._g_vel.count,
+            gps_alt_rejections=self._g_alt.count,
+            baro_rejections=self._g_baro.count,
+            gps_resets=self._resets,
+            gps_recoveries=self._recoveries,
+            last_glitch_us=self._g_pos.last_us,
+            last_reset_us=self._last_reset_us,
+            bad_imu_samples=self._bad_imu,
+            accel_weight=self.att.acc_weight,
+            pos_sigma_m=s_h,
+            alt_sigma_m=s_v,
+            vel_sigma_m_s=s_vh,
+        )
