@@ -108,6 +108,26 @@ def _add_autopilot(sub) -> None:
     p.set_defaults(func=_handler("mavpilot.process:main"))
 
 
+def _add_sysid(sub) -> None:
+    p = sub.add_parser("sysid", help="system identification from flight logs",
+                       description="Select excitation segments, fit ARX / frequency-response models, "
+                                   "validate, and write a vehicle file.")
+    # The sysid package declares its own subcommands; its module imports nothing heavy.
+    from mavpilot.sysid.cli import add_subcommands
+
+    add_subcommands(p, _handler)
+
+
+def _add_campaign(sub) -> None:
+    p = sub.add_parser("campaign", help="Monte-Carlo campaigns: many seeded flights, one results table",
+                       description="Run a scenario many times with varied seeds, wind, noise, parameters "
+                                   "and failures, locally (process pool) or on a Ray cluster.")
+    from mavpilot.campaign.cli import add_arguments
+
+    add_arguments(p)
+    p.set_defaults(func=_handler("mavpilot.campaign.cli:main"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mavpilot", description="mavpilot: a MAVLink-speaking SITL autopilot for a miniature helicopter and an elevon flying wing.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -115,6 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_design(sub)
     _add_sitl(sub)
     _add_autopilot(sub)
+    _add_sysid(sub)
+    _add_campaign(sub)
     return parser
 
 
