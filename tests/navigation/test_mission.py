@@ -36,3 +36,9 @@ def test_altitude_frames():
     glob = m.MissionItem(0, m.FRAME_GLOBAL_INT, m.NAV_WAYPOINT, z=600.0)
     rel = m.MissionItem(0, m.FRAME_GLOBAL_RELATIVE_ALT_INT, m.NAV_WAYPOINT, z=16.0)
     assert glob.alt_above_home_m(584.0) == 16.0 and rel.alt_above_home_m(584.0) == 16.0
+
+
+def test_nan_yaw_is_valid_and_means_keep_heading():
+    item = m.MissionItem(0, m.FRAME_GLOBAL_RELATIVE_ALT_INT, m.NAV_WAYPOINT, param4=float("nan"), z=10)
+    assert item.finite() and item.yaw_deg is None
+    assert not m.MissionItem(0, 6, m.NAV_WAYPOINT, z=float("nan")).finite()

@@ -88,8 +88,13 @@ class MissionItem:
         return not (self.x == 0 and self.y == 0)
 
     def finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.param1, self.param2, self.param3,
-                                              self.param4, self.z))
+        """True when the fields that must be numbers are; param4 (yaw) may be NaN = keep heading."""
+        return all(math.isfinite(v) for v in (self.param1, self.param2, self.param3, self.z))
+
+    @property
+    def yaw_deg(self) -> float | None:
+        """Commanded yaw (param4) in degrees, or None for NaN (keep heading)."""
+        return self.param4 if math.isfinite(self.param4) else None
 
 
 class Mission:
