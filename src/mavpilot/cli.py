@@ -128,6 +128,16 @@ def _add_campaign(sub) -> None:
     p.set_defaults(func=_handler("mavpilot.campaign.cli:main"))
 
 
+def _add_formation(sub) -> None:
+    p = sub.add_parser("formation", help="leader-follower formation flight over MAVLink guided targets",
+                       description="Hold followers at offsets from a leader (line, wedge, column) with a "
+                                   "minimum separation, using each vehicle's GUIDED position/velocity targets.")
+    from mavpilot.formation.cli import add_arguments
+
+    add_arguments(p)
+    p.set_defaults(func=_handler("mavpilot.formation.cli:main"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mavpilot", description="mavpilot: a MAVLink-speaking SITL autopilot for a miniature helicopter and an elevon flying wing.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -137,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_autopilot(sub)
     _add_sysid(sub)
     _add_campaign(sub)
+    _add_formation(sub)
     return parser
 
 
