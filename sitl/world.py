@@ -1,0 +1,91 @@
+"""The simulated world: one vehicle plant, the wind, and the sensors.
+
+``World`` is what the in-process flight (``mavpilot fly``) and the HIL
+server step: :meth:`World.step` advances wind and plant by ``dt_s`` of
+simulation time; :meth:`World.sample_sensors` returns an IMU sample (one
+per call: the caller calls it at its IMU rate) and a GPS fix when one is
+due on the GPS rate. One seed feeds both through ``SeedSequence.spawn``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavpilot.models.vehicle_file import VehicleConfig
+from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
+from mavpilot.topics import GpsSample, SensorSample
+from sitl.elevon_plant import ElevonPlant
+from sitl.heli_plant import HeliPlant
+from sitl.sensors import SensorConfig, SensorSuite
+from sitl.truth import TruthState
+from sitl.wind import WindConfig, WindModel
+
+PLANTS = {"helicopter": HeliPlant, "fixed_wing": ElevonPlant}
+
+
+class World:
+    """Plant + wind + sensors on one simulation clock.
+
+    Parameters
+    ----------
+    vehicle : VehicleConfig
+        Selects the plant by ``vehicle.kind``.
+    start : dict, optional
+        Plant start options (``airborne``, ``alt_m``, ``yaw_rad``, ``pos_ne_m``,
+        ``vel_body_m_s`` for the helicopter, ``substeps``...), passed to the plant.
+    sensors : SensorConfig or dict, optional
+        Sensor figures and faults (default: the documented MNAV100CA/u-blox set).
+    wind : WindConfig or dict, optional
+        Wind, gusts and turbulence (default: calm).
+    seed : int
+        Root seed; sensors and wind get independent child streams.
+    home : GeoOrigin
+        NED origin for GPS and baro.
+    """
+
+    def __init__(self, vehicle: VehicleConfig, start: dict | None = None,
+                 sensors: SensorConfig | dict | None = None, wind: WindConfig | dict | None = None,
+                 seed: int = 0, home: GeoOrigin = DEFAULT_HOME) -> None:
+        if vehicle.kind not in PLANTS:
+            raise ValueError(f"no plant for vehicle kind {vehicle.kind!r}")
+        self.vehicle, self.home = vehicle, home
+        self.plant = PLANTS[vehicle.kind](vehicle, **(start or {}))
+        if isinstance(sensors, dict):
+            sensors = SensorConfig.from_dict(sensors)
+        if isinstance(wind, dict):
+            wind = WindConfig.from_dict(wind)
+        sensor_seed, wind_seed = np.random.SeedSequence(seed).spawn(2)
+        self.sensors = SensorSuite(sensors, sensor_seed, home, has_pitot=vehicle.kind == "fixed_wing")
+        self.wind = WindModel(wind, wind_seed)
+
+    @property
+    def t_us(self) -> int:
+        """Simulation time (us)."""
+        return self.plant.t_us
+
+    @property
+    def truth(self) -> TruthState:
+        """The plant's current true state."""
+        return self.plant.truth
+
+    def step(self, controls, armed: bool, dt_s: float) -> None:
+        """Advance wind and plant by ``dt_s`` (s) with normalised ``controls`` held.
+
+        The wind is evaluated at the end of the step (time and position at
+        its start) and held over it.
+        """
+        dt = float(dt_s)
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+        p = self.plant
+        t_s = (p.t_us + int(round(dt * 1e6))) * 1e-6
+        w = self.wind.wind_tuple(t_s, p.pos_ned_tuple, dt, p.airspeed_m_s)
+        p.step(controls, armed, dt, w)
+
+    def sample_sensors(self, t_us: int | None = None) -> tuple[SensorSample, GpsSample | None]:
+        """(IMU sample, GPS fix or None when not due) at ``t_us`` (default: now)."""
+        t = self.t_us if t_us is None else int(t_us)
+        truth = self.plant.truth
+        return self.sensors.sample_imu(truth, t), self.sensors.sample_gps(truth, t)

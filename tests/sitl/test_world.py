@@ -1,0 +1,60 @@
+"""World: plant + wind + sensors on one clock, seeded."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mavpilot.models.vehicle_file import load_vehicle
+from sitl.world import World
+
+HELI, WING = load_vehicle("heli"), load_vehicle("elevon")
+
+
+def _fly(world, n, controls, armed=True, dt=0.02):
+    imu, gps = [], []
+    for _ in range(n):
+        world.step(controls, armed, dt)
+        s, g = world.sample_sensors()
+        imu.append(s)
+        if g is not None:
+            gps.append(g)
+    return imu, gps
+
+
+def test_heli_world_rests_disarmed_in_wind_and_reports_gps_at_5hz():
+    w = World(HELI, wind={"speed_m_s": 5.0, "turbulence": "light"}, seed=1)
+    imu, gps = _fly(w, 500, [0, 0, 0.5, 0], armed=False)
+    assert w.truth.on_ground and w.truth.pos_ned_m == pytest.approx([0, 0, -0.15])
+    assert w.t_us == 10_000_000 and len(gps) == 50
+    assert all(math.isnan(s.airspeed_m_s) for s in imu)  # no pitot on the helicopter
+
+
+def test_same_seed_same_flight_other_seed_differs():
+    def run(seed):
+        w = World(HELI, start={"airborne": True, "alt_m": 10.0}, wind={"gusts_max_m_s": 1.0, "turbulence": "light"},
+                  seed=seed)
+        imu, gps = _fly(w, 300, [0.01, 0, 0, 0])
+        return w.truth.pos_ned_m, imu[-1].gyro_body_rad_s, gps[-1].lat_deg
+    a, b, c = run(3), run(3), run(4)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not np.array_equal(a[1], c[1])
+
+
+def test_elevon_world_flies_in_turbulence_with_a_pitot():
+    w = World(WING, start={"alt_m": 120.0}, wind={"turbulence": "moderate"}, seed=2)
+    imu, _ = _fly(w, 300, [0, 0, 16384 / 32767], dt=1 / 30)
+    t = w.truth
+    assert not t.crashed and not t.on_ground
+    assert np.std([s.airspeed_m_s for s in imu]) > 0.1  # gusts reach the airspeed
+    assert abs(np.mean([s.airspeed_m_s for s in imu]) - 20.7) < 2.0
+    assert t.pos_ned_m[0] > 150.0
+
+
+def test_bad_options_raise():
+    with pytest.raises(ValueError, match="unknown sensor option"):
+        World(HELI, sensors={"gyro": 1})
+    with pytest.raises(TypeError):
+        World(HELI, start={"altitude": 3})
+    with pytest.raises(ValueError, match="dt_s"):
+        World(HELI).step([0, 0, 0, 0], True, math.nan)
