@@ -22,6 +22,7 @@ from mavpilot.laws import law_class
 from mavpilot.models import VehicleConfig, load_vehicle
 from sitl.metrics import FlightRecorder, score
 from sitl.scenarios import Scenario, get_scenario, mission_items
+from sitl.sensors import SensorConfig
 from sitl.world import World
 
 PRIME_S = 3.0
@@ -59,8 +60,8 @@ def fly(
     _, law_name = law_class(vehicle, law)
     duration_s = scenario.duration_s if duration_s is None else float(duration_s)
 
-    world = World(vehicle, seed=seed, start=scenario.start, wind=scenario.wind,
-                  sensors=scenario.sensors, noise=noise)
+    world = World(vehicle, start=scenario.start, sensors=_sensor_config(scenario, noise),
+                  wind=scenario.wind if noise else None, seed=seed)
     ap = Autopilot(vehicle, law_name, home=world.home)
     for name, value in (param_overrides or {}).items():
         ap.params.set(name, value)
@@ -79,7 +80,7 @@ def fly(
     messages: list[str] = []
 
     def tick(k: int, step_plant: bool) -> None:
-        t_us = k * dt_us
+        t_us = k * dt_us  # autopilot time: boot (prime) + scenario time
         imu, gps = world.sample_sensors(t_us)
         if gps is not None:
             ap.on_gps(gps)
@@ -88,7 +89,6 @@ def fly(
             world.step(controls.controls, controls.armed, dt_s)
 
     for k in range(prime_steps):
-        world.hold(k * dt_us)
         tick(k, step_plant=False)
     for k in range(n_steps):
         t_s = k * dt_s
@@ -110,6 +110,14 @@ def fly(
     metrics["crashed"] = float(truth.crashed)
     return FlightResult(vehicle.name, law_name, scenario.name, seed, metrics, rec, reached,
                         messages, bool(truth.crashed), truth.crash_reason)
+
+
+def _sensor_config(scenario: Scenario, noise: bool) -> SensorConfig:
+    """Scenario sensor faults, with outage times moved onto the autopilot's clock (boot = 0)."""
+    opts = dict(scenario.sensors)
+    if "gps_outages_s" in opts:
+        opts["gps_outages_s"] = tuple((t0 + PRIME_S, t1 + PRIME_S) for t0, t1 in opts["gps_outages_s"])
+    return SensorConfig.from_dict(opts) if noise else SensorConfig.noise_free(**opts)
 
 
 def _run_action(ap: Autopilot, action: str, kwargs: dict, messages: list[str]) -> None:

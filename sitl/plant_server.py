@@ -69,6 +69,7 @@ class PlantServer:
         self._listener: socket.socket | None = None
         self._n_act = len(world.vehicle.section("actuators", "names"))
         self.steps = 0
+        self._idle = [0.0] * self._n_act
 
     def listen(self) -> None:
         ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -124,8 +125,8 @@ class PlantServer:
                 controls = self._latest_controls(controls)
             if controls is not None:
                 world.step(controls.controls, controls.armed, self.dt_s)
-            else:
-                world.hold(t_us)
+            else:  # free-running and nothing heard yet: servos at trim, disarmed
+                world.step(self._idle, False, self.dt_s)
             k += 1
             self.steps = k
             if self.speedup > 0:

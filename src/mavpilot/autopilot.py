@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mavpilot.commander.commander import Commander, CommanderStatus, GcsLinkStatus
+from mavpilot.commander.commander import Commander
+from mavpilot.commander.status import CommanderStatus, GcsLinkStatus
 from mavpilot.estimation import Estimator
 from mavpilot.laws import make_law
 from mavpilot.models import VehicleConfig
@@ -31,7 +32,8 @@ from mavpilot.navigation.mission import Mission
 from mavpilot.navigation.navigator import Navigator, NavOutput
 from mavpilot.params import ParamDef, ParamStore
 from mavpilot.scheduler import RateDivider
-from mavpilot.topics import ActuatorControls, ControlMode, GpsSample, SensorSample, VehicleState
+from mavpilot.topics import (ActuatorControls, AttitudeSetpoint, ControlMode, GpsSample, SensorSample,
+                             VehicleState)
 
 AUTOPILOT_PARAMS = [
     ParamDef("AP_NAV_RATE_HZ", 10.0, 1.0, 50.0, "Hz",
@@ -103,13 +105,12 @@ class Autopilot:
         return self.controls
 
     def _update_modes(self, t_us: int, state: VehicleState) -> None:
-        nav_status = self.navigator.status() if self.nav is not None else None
+        nav_status = self.nav.status if self.nav is not None else None
         self.status = self.commander.update(t_us, state, nav_status, self.gcs_link)
         self.nav = self.navigator.update(t_us, state, self.status)
         if self.nav.reached:
             self._events.reached.extend(self.nav.reached)
         self._events.messages.extend(self.commander.pop_messages())
-        self._events.messages.extend(self.navigator.pop_messages())
 
     def _mode_changed(self, mode: ControlMode) -> bool:
         last = self._last_mode
@@ -132,6 +133,32 @@ class Autopilot:
         result = self.commander.request_mode(custom_mode, self._now_us())
         self._refresh()
         return result
+
+    def takeoff(self, alt_above_home_m: float) -> tuple[bool, str]:
+        return self._nav_request(self.navigator.takeoff, alt_above_home_m, t_us=self._now_us())
+
+    def guided_target(self, pos_ned_m=None, vel_ned_m_s=None, yaw_rad: float = float("nan"),
+                      yaw_rate_rad_s: float = float("nan")) -> tuple[bool, str]:
+        return self._nav_request(self.navigator.set_guided_target, pos_ned_m, vel_ned_m_s,
+                                 yaw_rad, yaw_rate_rad_s, t_us=self._now_us())
+
+    def reposition(self, pos_ned_m) -> tuple[bool, str]:
+        return self._nav_request(self.navigator.reposition, pos_ned_m, t_us=self._now_us())
+
+    def attitude_target(self, sp: AttitudeSetpoint) -> tuple[bool, str]:
+        return self._nav_request(self.navigator.set_attitude_target, sp)
+
+    def change_speed(self, speed_m_s: float) -> tuple[bool, str]:
+        return self._nav_request(self.navigator.change_speed, speed_m_s, t_us=self._now_us())
+
+    def start_mission(self, seq: int | None = None) -> tuple[bool, str]:
+        return self._nav_request(self.navigator.start_mission, seq)
+
+    def _nav_request(self, fn, *args, **kwargs) -> tuple[bool, str]:
+        ok, reason = fn(*args, **kwargs)
+        if ok:
+            self._refresh()
+        return ok, reason
 
     def pop_events(self) -> AutopilotEvents:
         ev, self._events = self._events, AutopilotEvents()
