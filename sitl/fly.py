@@ -60,7 +60,9 @@ def fly(
     _, law_name = law_class(vehicle, law)
     duration_s = scenario.duration_s if duration_s is None else float(duration_s)
 
-    world = World(vehicle, start=scenario.start, sensors=_sensor_config(scenario, noise),
+    start = dict(scenario.start)
+    kick_body_m_s = start.pop("vel_body_m_s", None)  # applied at scenario t = 0, after boot
+    world = World(vehicle, start=start, sensors=_sensor_config(scenario, noise),
                   wind=scenario.wind if noise else None, seed=seed)
     ap = Autopilot(vehicle, law_name, home=world.home)
     for name, value in (param_overrides or {}).items():
@@ -90,6 +92,8 @@ def fly(
 
     for k in range(prime_steps):
         tick(k, step_plant=False)
+    if kick_body_m_s is not None:
+        world.plant.kick_velocity_body(kick_body_m_s)
     for k in range(n_steps):
         t_s = k * dt_s
         while next_action < len(script) and script[next_action][0] <= t_s + 1e-9:

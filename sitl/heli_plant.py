@@ -131,6 +131,16 @@ class HeliPlant:
             self._rotor_on = True
         self._truth: TruthState | None = None
 
+    def kick_velocity_body(self, dv_body_m_s) -> None:
+        """Add a step to the air-relative body velocity (m/s): a gust hitting at once.
+
+        Used by scenarios so the disturbance starts when the scenario does,
+        after the autopilot has booted on a vehicle at rest in hover.
+        """
+        for i, dv in zip((_IU, _IV, _IW), dv_body_m_s):
+            self._x[i] += float(dv)
+        self._truth = None
+
     # -- discretisation ---------------------------------------------------
     def discrete(self, h_s: float) -> np.ndarray:
         """[Ad | Bd] (9 x 18) for a ZOH step of ``h_s`` seconds (cached per step size)."""
