@@ -1,0 +1,395 @@
+"""Mission execution and the behaviours modes share with it (takeoff, land, RTL).
+
+:class:`MissionExecutor` runs the stored :class:`Mission` (it only reads it;
+the mission protocol owns it) on a vehicle *flyer* from
+:mod:`mavpilot.navigation.guidance`, AP_Mission style: each item has a start
+and a verify step, DO items run at once when reached in sequence. It
+reports the current seq, MISSION_STATE and the seqs completed this tick
+(for MISSION_ITEM_REACHED; DO items count too, because MAVSDK decides a
+mission is finished when the last seq has been reported reached).
+
+Item parameters (MAV_CMD, common.xml): NAV_WAYPOINT param1 hold s (heli),
+param2 acceptance radius m (0: NAV_WP_RAD_M); NAV_LOITER_TIME param1 s,
+param3 radius; NAV_LOITER_TURNS param1 turns, param3 radius (negative:
+counter-clockwise); DO_CHANGE_SPEED param2 m/s; DO_JUMP param1 target seq,
+param2 repeat count (-1 forever), counted per DO_JUMP item and reset when
+the mission is restarted or replaced.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavpilot.commander import status as st
+from mavpilot.navigation import mission as ms
+from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned
+from mavpilot.params import ParamStore
+from mavpilot.topics import AttitudeSetpoint, NAN3, TrajectorySetpoint, VehicleState
+
+
+class Lander:
+    """Descend over a point and detect touchdown (terrain-independent on the helicopter)."""
+
+    def __init__(self, flyer, params: ParamStore, heli: bool) -> None:
+        self.f, self.p, self.heli = flyer, params, heli
+        self.point = np.zeros(3)
+        self.landed = False
+        self._still_since_us: int | None = None
+
+    def start(self, state: VehicleState, point: np.ndarray | None = None) -> None:
+        self.point = np.array(self.f.stop_point(state) if point is None else point, dtype=float)
+        self.landed = False
+        self._still_since_us = None
+        self.f.reset(state)
+
+    def step(self, t_us: int, dt: float, state: VehicleState, pos_ok: bool):
+        """Returns (TrajectorySetpoint, AttitudeSetpoint)."""
+        p = self.p
+        alt = -float(state.pos_ned_m[2])
+        if self.heli:
+            speed = p["NAV_LAND_M_S"] if alt < p["NAV_LAND_ALT_LO"] else p["NAV_LAND_HI_M_S"]
+        else:
+            speed = math.nan
+        att = AttitudeSetpoint(t_us, 0.0, 0.0, climb_rate_m_s=-speed if self.heli else math.nan)
+        if pos_ok:
+            sp = self.f.descend(t_us, dt, state, self.point, speed)
+            lagging = self.heli and (self.f.ref.pos[2] - state.pos_ned_m[2]) > 0.5 * p["NAV_LAND_LEASH"]
+        else:
+            sp = TrajectorySetpoint(t_us, NAN3, np.array([math.nan, math.nan, speed]))
+            lagging = False
+        still = abs(float(state.vel_ned_m_s[2])) < p["NAV_LDET_VZ"]
+        if state.on_ground or (still and (lagging or alt < p["NAV_LDET_ALT_M"])):
+            if self._still_since_us is None:
+                self._still_since_us = t_us
+            if state.on_ground or (t_us - self._still_since_us) * 1e-6 >= p["NAV_LDET_S"]:
+                self.landed = True
+        else:
+            self._still_since_us = None
+        return sp, att
+
+
+class Climber:
+    """Takeoff: climb over the start point (heli) or straight ahead (wing) to an altitude."""
+
+    def __init__(self, flyer, params: ParamStore, heli: bool) -> None:
+        self.f, self.p, self.heli = flyer, params, heli
+        self.point = np.zeros(3)
+        self.complete = False
+        self.just_completed = False  # set on the tick the climb ends; the navigator clears it
+
+    def start(self, state: VehicleState, alt_above_home_m: float) -> None:
+        self.point = np.array([state.pos_ned_m[0], state.pos_ned_m[1], -alt_above_home_m], dtype=float)
+        self.complete = -float(state.pos_ned_m[2]) >= alt_above_home_m - self.p["NAV_ALT_ACC_M"]
+        self.f.reset(state)
+
+    def step(self, t_us: int, dt: float, state: VehicleState) -> TrajectorySetpoint:
+        if self.complete:
+            return self.f.hold(t_us, dt, state, self.point)
+        speed = self.p["NAV_TKOFF_M_S"] if self.heli else math.nan
+        sp = self.f.climb_out(t_us, dt, state, self.point, speed)
+        if -float(state.pos_ned_m[2]) >= -self.point[2] - self.p["NAV_ALT_ACC_M"]:
+            self.complete = self.just_completed = True
+            if not self.heli:
+                self.point[:2] = state.pos_ned_m[:2]  # loiter where the climb ended
+        return sp
+
+
+class Returner:
+    """RTL: climb to NAV_RTL_ALT_M, fly home, then land (heli) or loiter over home (wing)."""
+
+    CLIMB, RETURN, LOITER, LAND = range(4)
+
+    def __init__(self, flyer, lander: Lander, params: ParamStore, heli: bool) -> None:
+        self.f, self.lander, self.p, self.heli = flyer, lander, params, heli
+        self.phase = self.CLIMB
+        self.done = False
+        self._alt_down = 0.0
+        self._climb_pt = np.zeros(3)
+        self._since_us = 0
+
+    def start(self, state: VehicleState) -> None:
+        alt = max(-float(state.pos_ned_m[2]), self.p["NAV_RTL_ALT_M"])
+        self._alt_down = -alt
+        self._climb_pt = np.array([state.pos_ned_m[0], state.pos_ned_m[1], -alt])
+        self.phase = self.CLIMB if self.heli else self.RETURN
+        self.done = False
+        self.f.reset(state)
+
+    def step(self, t_us: int, dt: float, state: VehicleState, pos_ok: bool):
+        home = np.array([0.0, 0.0, self._alt_down])
+        att = AttitudeSetpoint(t_us)
+        if self.phase == self.CLIMB:
+            sp = self.f.goto(t_us, dt, state, self._climb_pt)
+            if self.f.reached(state, self._climb_pt, self.p["NAV_WP_RAD_M"]):
+                self.phase = self.RETURN
+        elif self.phase == self.RETURN:
+            sp = self.f.goto(t_us, dt, state, home)
+            if self.f.reached(state, home, self.p["NAV_WP_RAD_M"]):
+                self.phase, self._since_us = self.LOITER, t_us
+                self.done = not self.heli  # the wing's RTL ends loitering over home
+        elif self.phase == self.LOITER:
+            sp = self.f.hold(t_us, dt, state, home)
+            if self.heli and (t_us - self._since_us) * 1e-6 >= self.p["NAV_RTL_LOIT_S"]:
+                self.phase = self.LAND
+                self.lander.start(state, home)
+        else:
+            sp, att = self.lander.step(t_us, dt, state, pos_ok)
+            self.done = self.lander.landed
+        return sp, att
+
+
+class MissionExecutor:
+    """Runs the mission items; see the module docstring for the item semantics."""
+
+    def __init__(self, mission: ms.Mission, origin: GeoOrigin, flyer, lander: Lander,
+                 climber: Climber, returner: Returner, params: ParamStore, heli: bool) -> None:
+        self.mission, self.origin, self.f, self.p, self.heli = mission, origin, flyer, params, heli
+        self.lander, self.climber, self.returner = lander, climber, returner
+        self.seq = mission.current_seq
+        self.state = st.MISSION_NOT_STARTED
+        self._version = mission.version
+        self._items = mission.items
+        self._jumps: dict[int, int] = {}
+        self.reached: list[int] = []
+        self.speed = math.nan  # DO_CHANGE_SPEED value (NaN: the vehicle default)
+        self._phase = 0
+        self._target = np.zeros(3)
+        self._prev = np.zeros(3)
+        self._since_us = 0
+        self._item_started = False
+        self._emitted = False
+        self._ended_landed = False
+
+    # -- control from the navigator ------------------------------------------
+    def mission_state(self) -> int:
+        if len(self.mission) == 0:
+            return st.MISSION_NO_MISSION
+        return self.state
+
+    def _cmd(self) -> int:
+        if self.state != st.MISSION_ACTIVE or self.seq >= len(self.mission):
+            return -1
+        return self.mission[self.seq].command
+
+    @property
+    def landing(self) -> bool:
+        """A landing descent (NAV_LAND, or RTL's final phase) is running or has ended the mission."""
+        cmd = self._cmd()
+        return self._ended_landed or (cmd == ms.NAV_LAND and self._phase == 1) or (
+            cmd == ms.NAV_RETURN_TO_LAUNCH and self.returner.phase == Returner.LAND)
+
+    @property
+    def taking_off(self) -> bool:
+        return self._cmd() == ms.NAV_TAKEOFF and self._item_started and not self.climber.complete
+
+    def restart(self, seq: int | None = None) -> None:
+        """Next run starts at ``seq`` (default: the first flown item) with fresh jump counters."""
+        first = self.mission.first_flown_seq()
+        self.seq = first if seq is None else max(int(seq), first)
+        self._jumps.clear()
+        self._item_started = False
+        if self.state != st.MISSION_ACTIVE:
+            self.state = st.MISSION_NOT_STARTED
+
+    def enter(self, state: VehicleState) -> None:
+        """AUTO entered: resume the current item (or start over after completion)."""
+        self._sync()
+        if self.state == st.MISSION_COMPLETE:
+            self.restart()
+        if len(self.mission):
+            self.seq = max(self.seq, self.mission.first_flown_seq())
+            self.state = st.MISSION_ACTIVE
+        self._prev = np.array(state.pos_ned_m, dtype=float)
+        self._item_started = False
+        self._emitted = False
+        self._ended_landed = False
+
+    def pause(self) -> None:
+        if self.state == st.MISSION_ACTIVE:
+            self.state = st.MISSION_PAUSED
+
+    def _sync(self) -> None:
+        """Notice uploads, clears and set-current from the mission protocol."""
+        if self.mission.version == self._version:
+            return
+        self._version = self.mission.version
+        items = self.mission.items
+        if items != self._items:
+            self._items = items
+            self._jumps.clear()
+            if self.state == st.MISSION_COMPLETE:
+                self.state = st.MISSION_NOT_STARTED
+        self.seq = self.mission.current_seq
+        self._item_started = False
+
+    # -- the tick --------------------------------------------------------------
+    def step(self, t_us: int, dt: float, state: VehicleState, pos_ok: bool):
+        """Returns (TrajectorySetpoint, AttitudeSetpoint). Fills :attr:`reached`."""
+        self.reached = []
+        self._sync()
+        att = AttitudeSetpoint(t_us)
+        n = len(self.mission)
+        if self.state != st.MISSION_ACTIVE or n == 0 or self.seq >= n:
+            if self.state == st.MISSION_ACTIVE:
+                self.state = st.MISSION_COMPLETE
+            return self._idle(t_us, dt, state)
+        # DO items run at once; bounded so a DO_JUMP loop cannot spin forever in one tick.
+        for _ in range(n + 1):
+            item = self.mission[self.seq]
+            if item.is_nav:
+                break
+            if not self._do(item):
+                return self._idle(t_us, dt, state)
+            if self.seq >= n:
+                self.state = st.MISSION_COMPLETE
+                return self._idle(t_us, dt, state)
+        else:
+            return self._idle(t_us, dt, state)
+        if not self._item_started:
+            self._start(item, state, t_us)
+            self._item_started = True
+        sp, att, done = self._verify(item, t_us, dt, state, pos_ok)
+        if done:
+            if not self._emitted:
+                self.reached.append(self.seq)
+            if item.command in (ms.NAV_LAND, ms.NAV_RETURN_TO_LAUNCH) and self.heli:
+                self._ended_landed = True
+            self._prev = np.array(self._target)
+            self._advance()
+            if self.seq >= n:
+                self.state = st.MISSION_COMPLETE
+        return sp, att
+
+    def _advance(self, to: int | None = None) -> None:
+        self.seq = self.seq + 1 if to is None else to
+        self._item_started = False
+        self._emitted = False
+
+    def _idle(self, t_us: int, dt: float, state: VehicleState):
+        """No active item: stay landed after a landing, else hold where the mission ended."""
+        if self._ended_landed:
+            return self.lander.step(t_us, dt, state, True)
+        if not self._item_started:
+            self._target = self.f.stop_point(state)
+            self._item_started = True
+        return self.f.hold(t_us, dt, state, self._target), AttitudeSetpoint(t_us)
+
+    def _do(self, item: ms.MissionItem) -> bool:
+        """Execute a DO item; False when it cannot advance this tick."""
+        if item.command == ms.DO_CHANGE_SPEED:
+            if math.isfinite(item.param2) and item.param2 > 0:
+                self.speed = float(item.param2)
+        elif item.command == ms.DO_JUMP:
+            target = max(int(item.param1), self.mission.first_flown_seq())
+            repeat = int(item.param2)
+            count = self._jumps.get(item.seq, 0)
+            if 0 <= target < len(self.mission) and (repeat < 0 or count < repeat):
+                self._jumps[item.seq] = count + 1
+                if target == item.seq:
+                    return False
+                self._advance(target)
+                return True
+        self.reached.append(item.seq)
+        self._advance()
+        return True
+
+    def _item_pos(self, item: ms.MissionItem, state: VehicleState) -> np.ndarray:
+        alt = item.alt_above_home_m(self.origin.alt_m)
+        if item.has_position() and item.frame != ms.FRAME_MISSION:
+            ne = lla_to_ned(item.lat_deg, item.lon_deg, self.origin.alt_m, self.origin)
+            return np.array([ne[0], ne[1], -alt])
+        return np.array([state.pos_ned_m[0], state.pos_ned_m[1], -alt])
+
+    def _radius(self, item: ms.MissionItem) -> tuple[float, float]:
+        r = item.param3 if math.isfinite(item.param3) else 0.0
+        default = self.p["NAV_CIRC_RAD_M"] if self.heli else self.p["NAV_LOIT_RAD_M"]
+        return (abs(r) if r != 0 else default), (-1.0 if r < 0 else 1.0)
+
+    def _start(self, item: ms.MissionItem, state: VehicleState, t_us: int) -> None:
+        self._phase = 0
+        self._since_us = t_us
+        cmd = item.command
+        if cmd == ms.NAV_TAKEOFF:
+            alt = item.alt_above_home_m(self.origin.alt_m)
+            self.climber.start(state, alt if alt > 0 else self.p["NAV_TKOFF_ALT_M"])
+            self._target = self.climber.point
+        elif cmd == ms.NAV_RETURN_TO_LAUNCH:
+            self.returner.start(state)
+            self._target = np.array([0.0, 0.0, -self.p["NAV_RTL_ALT_M"]])
+        elif cmd == ms.NAV_LAND:
+            self._target = self._item_pos(item, state)
+            self._target[2] = state.pos_ned_m[2]  # approach at the current altitude
+            if not self.heli or not item.has_position():
+                self._phase = 1
+                self.lander.start(state, self._target)
+        else:
+            self._target = self._item_pos(item, state)
+            if cmd == ms.NAV_LOITER_TURNS and not self.heli:
+                radius, direction = self._radius(item)
+                self.f.orbit_start(state, self._target, radius, direction)
+                self._phase = 1
+
+    def _verify(self, item: ms.MissionItem, t_us: int, dt: float, state: VehicleState, pos_ok: bool):
+        """Fly the item; returns (sp, att, done)."""
+        cmd, p = item.command, self.p
+        att = AttitudeSetpoint(t_us)
+        if cmd == ms.NAV_TAKEOFF:
+            sp = self.climber.step(t_us, dt, state)
+            return sp, att, self.climber.complete
+        if cmd == ms.NAV_RETURN_TO_LAUNCH:
+            sp, att = self.returner.step(t_us, dt, state, pos_ok)
+            return sp, att, self.returner.done
+        if cmd == ms.NAV_LAND:
+            if self._phase == 0:
+                sp = self.f.goto(t_us, dt, state, self._target, self.speed)
+                if self.f.reached(state, self._target, p["NAV_WP_RAD_M"], self._prev):
+                    self._phase = 1
+                    self.lander.start(state, self._target)
+                return sp, att, False
+            sp, att = self.lander.step(t_us, dt, state, pos_ok)
+            return sp, att, self.lander.landed
+        if cmd == ms.NAV_LOITER_TURNS:
+            radius, direction = self._radius(item)
+            if self._phase == 0:  # heli: join the circle at its nearest point first
+                entry = self.f.orbit_entry(self._target, radius, state.pos_ned_m)
+                sp = self.f.goto(t_us, dt, state, entry, self.speed)
+                if self.f.reached(state, entry, p["NAV_WP_RAD_M"]):
+                    self.f.orbit_start(state, self._target, radius, direction)
+                    self._phase = 1
+                return sp, att, False
+            speed = p["NAV_CIRC_M_S"] if self.heli else self.speed
+            sp = self.f.orbit(t_us, dt, state, speed)
+            turns = item.param1 if math.isfinite(item.param1) else 0.0
+            return sp, att, self.f.swept_rad >= turns * 2.0 * math.pi
+        # NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM: fly there, then hold / loiter.
+        if self._phase == 0:
+            radius = item.param2 if cmd == ms.NAV_WAYPOINT and item.param2 > 0 else p["NAV_WP_RAD_M"]
+            sp = self.f.goto(t_us, dt, state, self._target, self.speed)
+            if self.f.reached(state, self._target, radius, self._prev):
+                self._phase, self._since_us = 1, t_us
+                if cmd == ms.NAV_WAYPOINT:
+                    hold = item.param1 if self.heli and math.isfinite(item.param1) else 0.0
+                    if hold <= 0:
+                        return sp, att, True
+                    self.reached.append(item.seq)  # reached on arrival, advance after the hold
+                    self._emitted = True
+                else:
+                    if cmd == ms.NAV_LOITER_UNLIM:  # never completes: report the arrival
+                        self.reached.append(item.seq)
+                        self._emitted = True
+                    if not self.heli:
+                        radius, direction = self._radius(item)
+                        self.f.orbit_start(state, self._target, radius, direction)
+            return sp, att, False
+        if self.heli or cmd == ms.NAV_WAYPOINT:
+            sp = self.f.hold(t_us, dt, state, self._target)
+        else:
+            sp = self.f.orbit(t_us, dt, state, self.speed)
+        elapsed = (t_us - self._since_us) * 1e-6
+        if cmd == ms.NAV_WAYPOINT:
+            return sp, att, elapsed >= item.param1
+        if cmd == ms.NAV_LOITER_TIME:
+            return sp, att, elapsed >= item.param1
+        return sp, att, False  # NAV_LOITER_UNLIM never completes

@@ -1,0 +1,376 @@
+"""The navigator: turns the commander's NavMode, guided targets and the mission into setpoints.
+
+Called once per control tick after the commander. On each *mode entry*
+(``CommanderStatus.mode_entry_count`` changes, or the vehicle is armed) it
+captures what the mode holds (hold point = stop point, circle centre ahead,
+landing point, RTL start, mission resume); on a change of ``nav_mode``
+alone (GPS-loss fall-back and resume) it keeps those targets and restarts
+the reference from the vehicle, so LOITER flies back to its point when GPS
+returns. While disarmed the reference follows the vehicle (bumpless arm).
+
+Guided API (the MAVLink layer calls these; mode changes stay the
+commander's): :meth:`set_guided_target` (SET_POSITION_TARGET_*, MISSION_ITEM
+current=2, DO_REPOSITION via :meth:`reposition`), :meth:`set_attitude_target`,
+:meth:`takeoff`, :meth:`land` (landing point for LAND), :meth:`change_speed`,
+:meth:`start_mission` (then request AUTO), :meth:`set_home`. RTL is a mode:
+request it from the commander. Velocity and attitude targets time out after
+NAV_GUID_TMO_S of simulation time (ArduCopter's GUID_TIMEOUT): velocity
+goes to a hold at the current position, attitude to level.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mavpilot.commander import status as st
+from mavpilot.commander.status import CommanderStatus, NavMode, NavStatus
+from mavpilot.navigation.geodesy import GeoOrigin
+from mavpilot.navigation.guidance import HeliFlyer, WingFlyer, param_defs
+from mavpilot.navigation.mission import Mission
+from mavpilot.navigation.mission_exec import Climber, Lander, MissionExecutor, Returner
+from mavpilot.params import ParamStore
+from mavpilot.topics import NAN3, AttitudeSetpoint, TrajectorySetpoint, VehicleState
+
+_MAX_DT_S = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class NavOutput:
+    """Navigator output for one tick.
+
+    ``reached`` lists the mission seqs completed this tick (MISSION_ITEM_REACHED);
+    ``mission_state`` is a MISSION_STATE value; ``landed`` is a detected
+    touchdown (the commander disarms on it); ``takeoff_complete`` is True on
+    the one tick a takeoff climb (guided, TAKEOFF mode or NAV_TAKEOFF) ends.
+    """
+
+    trajectory: TrajectorySetpoint
+    attitude: AttitudeSetpoint
+    mission_seq: int
+    mission_state: int
+    reached: tuple[int, ...]
+    landed: bool
+    landing: bool
+    taking_off: bool
+    takeoff_complete: bool
+
+    @property
+    def status(self) -> NavStatus:
+        """The part the commander reads next tick."""
+        return NavStatus(self.landed, self.landing, self.taking_off)
+
+
+class Navigator:
+    """Setpoints per NavMode for one vehicle (see the module docstring)."""
+
+    def __init__(self, kind: str, params: ParamStore, mission: Mission, origin: GeoOrigin) -> None:
+        if kind not in ("helicopter", "fixed_wing"):
+            raise ValueError(f"vehicle kind {kind!r} is not helicopter or fixed_wing")
+        self.kind = kind
+        self.heli = kind == "helicopter"
+        params.declare(param_defs(kind))
+        self.p = params
+        self.mission = mission
+        self.origin = origin
+        self.f = HeliFlyer(params) if self.heli else WingFlyer(params)
+        self.lander = Lander(self.f, params, self.heli)
+        self.climber = Climber(self.f, params, self.heli)
+        self.returner = Returner(self.f, self.lander, params, self.heli)
+        self.exec = MissionExecutor(mission, origin, self.f, self.lander, self.climber,
+                                    self.returner, params, self.heli)
+        self._t_us: int | None = None
+        self._entry = -1
+        self._mode = -1
+        self._nav: NavMode | None = None
+        self._armed = False
+        self._status: CommanderStatus | None = None
+        self._state: VehicleState | None = None
+        self._hold_pt: np.ndarray | None = None
+        self._alt_down = 0.0
+        self._heading = 0.0
+        self._land_pt: np.ndarray | None = None
+        self._att: AttitudeSetpoint | None = None
+        self._att_us = 0
+        self._g_kind = "hold"  # hold | goto | direct | takeoff
+        self._g_pos = NAN3
+        self._g_vel = NAN3
+        self._g_yaw_rate = math.nan
+        self._g_us = 0
+        self._speed = math.nan  # change_speed / DO_CHANGE_SPEED (NaN: default)
+        self._takeoff_alt: float | None = None
+
+    @classmethod
+    def param_defs(cls, kind: str):
+        return param_defs(kind)
+
+    # -- guided API ----------------------------------------------------------
+    def set_guided_target(self, pos_ned_m=None, vel_ned_m_s=None, yaw_rad: float = math.nan,
+                          yaw_rate_rad_s: float = math.nan, t_us: int = 0) -> tuple[bool, str]:
+        """New guided target; NaN components (or None) are not commanded."""
+        pos = np.full(3, np.nan) if pos_ned_m is None else np.array(pos_ned_m, dtype=float).reshape(3)
+        vel = np.full(3, np.nan) if vel_ned_m_s is None else np.array(vel_ned_m_s, dtype=float).reshape(3)
+        if np.any(np.isinf(pos)) or np.any(np.isinf(vel)) or math.isinf(yaw_rad) or math.isinf(yaw_rate_rad_s):
+            return False, "guided target has infinite components"
+        has_pos, has_vel = np.isfinite(pos), np.isfinite(vel)
+        if not has_pos.any() and not has_vel.any() and not math.isfinite(yaw_rad) \
+                and not math.isfinite(yaw_rate_rad_s):
+            return False, "guided target commands nothing"
+        if not self.heli and not has_pos[:2].all():
+            return False, "the wing takes guided position targets only"
+        ref = self._ref_point()
+        if has_pos.all() and not has_vel.any():
+            self._g_kind, self._g_pos, self._g_vel = "goto", pos, NAN3
+        elif not has_pos.any() and not has_vel.any():
+            self._g_kind = "goto" if self._g_kind == "goto" else "direct"
+            self._g_pos = self._g_pos if self._g_kind == "goto" else ref
+            self._g_vel = NAN3
+        else:
+            # Axes with neither position nor velocity hold where the reference is now.
+            self._g_kind = "direct"
+            self._g_pos = np.where(has_pos | has_vel, pos, ref)
+            self._g_vel = vel
+        if self.heli and math.isfinite(yaw_rad):
+            self.f.yaw_goal = float(yaw_rad)
+        self._g_yaw_rate = float(yaw_rate_rad_s)
+        self._g_us = int(t_us)
+        return True, ""
+
+    def reposition(self, pos_ned_m, t_us: int = 0) -> tuple[bool, str]:
+        """DO_REPOSITION / guided goto: fly to ``pos_ned_m`` (NaN components: keep current)."""
+        pos = np.array(pos_ned_m, dtype=float).reshape(3)
+        pos = np.where(np.isfinite(pos), pos, self._ref_point())
+        return self.set_guided_target(pos, None, math.nan, math.nan, t_us)
+
+    def set_attitude_target(self, sp: AttitudeSetpoint) -> tuple[bool, str]:
+        """SET_ATTITUDE_TARGET; used in attitude modes (STABILIZE, ALT_HOLD, FBWA...)."""
+        vals = (sp.roll_rad, sp.pitch_rad)
+        if not all(math.isfinite(v) for v in vals):
+            return False, "attitude target roll/pitch must be finite"
+        if abs(sp.roll_rad) > math.pi / 2 or abs(sp.pitch_rad) > math.pi / 2:
+            return False, "attitude target beyond +/-90 deg"
+        self._att, self._att_us = sp, sp.timestamp_us
+        return True, ""
+
+    def takeoff(self, alt_above_home_m: float, t_us: int = 0) -> tuple[bool, str]:
+        """NAV_TAKEOFF command: heli in GUIDED; wing in GUIDED or TAKEOFF."""
+        s = self._status
+        if not math.isfinite(alt_above_home_m) or alt_above_home_m <= 0:
+            return False, f"takeoff altitude {alt_above_home_m} m must be positive"
+        if s is None or not s.armed:
+            return False, "takeoff needs the vehicle armed"
+        allowed = (NavMode.GUIDED,) if self.heli else (NavMode.GUIDED, NavMode.TAKEOFF)
+        if s.nav_mode not in allowed:
+            return False, f"takeoff not possible in {s.mode_name}"
+        if self.heli and s.landed_state not in (st.LANDED_ON_GROUND, st.LANDED_TAKEOFF):
+            return False, "already flying"
+        self._takeoff_alt = float(alt_above_home_m)
+        if self._state is not None:
+            self.climber.start(self._state, self._takeoff_alt)
+        self._g_kind = "takeoff"
+        return True, ""
+
+    def land(self, pos_ned_m=None) -> tuple[bool, str]:
+        """Landing point for the next LAND entry (NAV_LAND's lat/lon); None: where LAND starts."""
+        self._land_pt = None if pos_ned_m is None else np.array(pos_ned_m, dtype=float).reshape(3)
+        return True, ""
+
+    def change_speed(self, speed_m_s: float, t_us: int = 0) -> tuple[bool, str]:
+        """DO_CHANGE_SPEED: horizontal speed (heli) or airspeed (wing); -1 or 0: default."""
+        if not math.isfinite(speed_m_s):
+            return False, "speed is not finite"
+        if speed_m_s <= 0:
+            self._speed = self.exec.speed = math.nan
+            return True, ""
+        lo, hi = (0.1, self.p["NAV_SPEED_MAX"]) if self.heli else (self.p["NAV_ASPD_MIN"], self.p["NAV_ASPD_MAX"])
+        if not lo <= speed_m_s <= hi:
+            return False, f"speed {speed_m_s:g} m/s outside [{lo:g}, {hi:g}]"
+        self._speed = self.exec.speed = float(speed_m_s)
+        return True, ""
+
+    def start_mission(self, seq: int | None = None) -> tuple[bool, str]:
+        """MISSION_START: restart at ``seq`` (default the first flown item); then request AUTO."""
+        if len(self.mission) == 0:
+            return False, "no mission loaded"
+        if seq is not None and not 0 <= int(seq) < len(self.mission):
+            return False, f"mission has no seq {seq}"
+        self.exec.restart(seq)
+        return True, ""
+
+    def set_home(self, origin: GeoOrigin) -> None:
+        """New home for converting mission items (the estimator's NED origin must follow)."""
+        self.origin = origin
+        self.exec.origin = origin
+
+    # -- the tick --------------------------------------------------------------
+    def update(self, t_us: int, state: VehicleState, status: CommanderStatus) -> NavOutput:
+        """One navigator step after the commander's; returns the setpoints and mission events."""
+        if not isinstance(state, VehicleState) or not isinstance(status, CommanderStatus):
+            raise TypeError("Navigator.update needs a VehicleState and a CommanderStatus, got "
+                            f"{type(state).__name__} and {type(status).__name__}")
+        dt = 0.0 if self._t_us is None else (int(t_us) - self._t_us) * 1e-6
+        dt = min(max(dt, 0.0), _MAX_DT_S)  # time jumps must not fling the reference
+        self._t_us = int(t_us)
+        self._status, self._state = status, state
+        pos_ok = status.control_mode.position and bool(np.all(np.isfinite(state.pos_ned_m)))
+        if not status.armed:
+            self._armed = False
+            self.f.reset(state)
+            self._capture_alt_heading(state)
+            if status.custom_mode != self._mode or status.nav_mode == NavMode.MISSION:
+                self._leave_mission_if(status)
+            self._mode = status.custom_mode
+            return self._output(t_us, self._disarmed(t_us, state), status)
+        entered = (not self._armed or status.mode_entry_count != self._entry
+                   or status.custom_mode != self._mode)
+        if entered:
+            self._leave_mission_if(status)
+            self._armed, self._entry, self._mode = True, status.mode_entry_count, status.custom_mode
+            self._enter(t_us, state, status)
+        if entered or status.nav_mode != self._nav:
+            self._nav = status.nav_mode
+            self.f.reset(state)
+            self._capture_alt_heading(state)
+        sp, att = self._run(t_us, dt, state, status, pos_ok)
+        return self._output(t_us, (sp, att), status)
+
+    # -- internals -------------------------------------------------------------
+    def _ref_point(self) -> np.ndarray:
+        if self.heli:
+            return np.array(self.f.ref.pos)
+        return np.array(self._state.pos_ned_m if self._state is not None else np.zeros(3), dtype=float)
+
+    def _capture_alt_heading(self, state: VehicleState) -> None:
+        if math.isfinite(float(state.pos_ned_m[2])):
+            self._alt_down = float(state.pos_ned_m[2])
+        if math.isfinite(float(state.euler_rad[2])):
+            self._heading = float(state.euler_rad[2])
+
+    def _leave_mission_if(self, status: CommanderStatus) -> None:
+        if self._nav == NavMode.MISSION or self.exec.state == st.MISSION_ACTIVE:
+            self.exec.pause()
+
+    def _enter(self, t_us: int, state: VehicleState, status: CommanderStatus) -> None:
+        spec_nav = status.nav_mode
+        pos = np.array(state.pos_ned_m, dtype=float)
+        self._hold_pt = self.f.stop_point(state) if np.all(np.isfinite(pos)) else None
+        self._g_kind = "hold"
+        if status.mode_name == "CIRCLE":
+            r = self.p["NAV_CIRC_RAD_M"]
+            d = self.p["NAV_CIRC_DIR"]
+            yaw = float(state.euler_rad[2])
+            # Heli: centre one radius ahead (ArduCopter); wing: beside, so it starts on the circle.
+            ang = yaw if self.heli else yaw + (math.pi / 2 if d >= 0 else -math.pi / 2)
+            self._hold_pt = pos + np.array([r * math.cos(ang), r * math.sin(ang), 0.0])
+            self.f.reset(state)
+            self.f.orbit_start(state, self._hold_pt, r, d)
+        elif status.mode_name == "LAND":
+            self.lander.start(state, self._land_pt)
+            self._land_pt = None
+        elif status.mode_name == "RTL":
+            self.returner.start(state)
+        elif status.mode_name == "TAKEOFF":
+            self.climber.start(state, self._takeoff_alt or self.p["NAV_TKOFF_ALT_M"])
+            self._takeoff_alt = None
+        elif spec_nav == NavMode.MISSION or status.mode_name == "AUTO":
+            self.exec.enter(state)
+
+    def _disarmed(self, t_us: int, state: VehicleState):
+        if not self.heli:  # the wing glides on: hold heading and altitude at cruise airspeed
+            return self.f.heading_alt(t_us, self._heading, self._alt_down), AttitudeSetpoint(t_us)
+        sp = TrajectorySetpoint(t_us, np.array(state.pos_ned_m, dtype=float), np.zeros(3),
+                                float(state.euler_rad[2]))
+        return sp, AttitudeSetpoint(t_us)
+
+    def _attitude_sp(self, t_us: int) -> AttitudeSetpoint:
+        a = self._att
+        if a is None or (t_us - self._att_us) * 1e-6 > self.p["NAV_GUID_TMO_S"]:
+            return AttitudeSetpoint(t_us)
+        return a
+
+    def _run(self, t_us: int, dt: float, state: VehicleState, status: CommanderStatus, pos_ok: bool):
+        nav = status.nav_mode
+        if nav == NavMode.ATTITUDE:
+            return TrajectorySetpoint(t_us), self._attitude_sp(t_us)
+        if nav in (NavMode.ALT_HOLD, NavMode.HEADING_ALT):
+            att = self._attitude_sp(t_us)
+            if math.isfinite(att.climb_rate_m_s):
+                self._alt_down -= att.climb_rate_m_s * dt
+            if self.heli:
+                sp = TrajectorySetpoint(t_us, np.array([math.nan, math.nan, self._alt_down]),
+                                        np.array([math.nan, math.nan, 0.0]), self._heading)
+                return sp, AttitudeSetpoint(t_us, att.roll_rad, att.pitch_rad, self._heading,
+                                            climb_rate_m_s=0.0)
+            return self.f.heading_alt(t_us, self._heading, self._alt_down), AttitudeSetpoint(t_us)
+        if not pos_ok and nav != NavMode.LAND:
+            return self.f.heading_alt(t_us, self._heading, self._alt_down) if not self.heli else \
+                TrajectorySetpoint(t_us, np.array([math.nan, math.nan, self._alt_down])), AttitudeSetpoint(t_us)
+        if self._hold_pt is None and pos_ok:
+            self._hold_pt = self.f.stop_point(state)  # position became valid after entry
+        if nav == NavMode.HOLD:
+            return self.f.hold(t_us, dt, state, self._hold_pt), AttitudeSetpoint(t_us)
+        if nav == NavMode.GUIDED:
+            return self._guided(t_us, dt, state), AttitudeSetpoint(t_us)
+        if nav == NavMode.CIRCLE:
+            speed = self.p["NAV_CIRC_M_S"] if self.heli else self._speed
+            return self.f.orbit(t_us, dt, state, speed), AttitudeSetpoint(t_us)
+        if nav == NavMode.LAND:
+            return self.lander.step(t_us, dt, state, pos_ok)
+        if nav == NavMode.RTL:
+            return self.returner.step(t_us, dt, state, pos_ok)
+        if nav == NavMode.TAKEOFF:
+            return self.climber.step(t_us, dt, state), AttitudeSetpoint(t_us)
+        return self.exec.step(t_us, dt, state, pos_ok)
+
+    def _guided(self, t_us: int, dt: float, state: VehicleState) -> TrajectorySetpoint:
+        kind = self._g_kind
+        timed_out = (t_us - self._g_us) * 1e-6 > self.p["NAV_GUID_TMO_S"]
+        if kind == "takeoff":
+            sp = self.climber.step(t_us, dt, state)
+            if self.climber.complete:
+                self._g_kind, self._hold_pt = "hold", np.array(self.climber.point)
+            return sp
+        if kind == "goto":
+            if not self.heli and self.f.reached(state, self._g_pos, self.p["NAV_WP_RAD_M"]):
+                self._g_kind, self._hold_pt = "hold", np.array(self._g_pos)  # arrive, then loiter
+            return self.f.goto(t_us, dt, state, self._g_pos, self._speed)
+        if kind == "direct":
+            has_vel = np.isfinite(self._g_vel)
+            if has_vel.any() and timed_out:
+                # Velocity not refreshed: stop and hold here (ArduCopter GUID_TIMEOUT).
+                self._g_kind, self._hold_pt = "hold", self.f.stop_point(state)
+                return self.f.hold(t_us, dt, state, self._hold_pt)
+            pos = np.array(self._g_pos)
+            if has_vel.any():
+                # The reference follows the vehicle so a timeout holds where it is (bumpless).
+                self.f.ref.reset(state.pos_ned_m)
+            if math.isfinite(self._g_yaw_rate) and not timed_out:
+                self.f.yaw_goal = math.nan
+                self.f.yaw_sp += self._g_yaw_rate * dt
+            sp = TrajectorySetpoint(t_us, pos, np.array(self._g_vel), self.f.yaw_sp,
+                                    self._g_yaw_rate if not timed_out else math.nan)
+            if not has_vel.any():
+                self.f.ref.reset(np.where(np.isfinite(pos), pos, state.pos_ned_m))
+            return sp
+        return self.f.hold(t_us, dt, state, self._hold_pt)
+
+    def _output(self, t_us: int, sp_att, status: CommanderStatus) -> NavOutput:
+        sp, att = sp_att
+        nav = status.nav_mode if status.armed else None
+        mission = nav == NavMode.MISSION
+        landing = status.armed and (
+            nav == NavMode.LAND
+            or (nav == NavMode.RTL and self.returner.phase == Returner.LAND)
+            or (mission and self.exec.landing))
+        landed = landing and self.lander.landed
+        climbing = (nav == NavMode.TAKEOFF or (nav == NavMode.GUIDED and self._g_kind == "takeoff")
+                    or (mission and self.exec.taking_off))
+        taking_off = bool(status.armed and climbing and not self.climber.complete)
+        done, self.climber.just_completed = self.climber.just_completed, False
+        return NavOutput(
+            trajectory=sp, attitude=att, mission_seq=self.exec.seq,
+            mission_state=self.exec.mission_state(), reached=tuple(self.exec.reached) if mission else (),
+            landed=bool(landed), landing=bool(landing and not landed), taking_off=taking_off,
+            takeoff_complete=done)

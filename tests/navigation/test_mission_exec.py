@@ -1,0 +1,229 @@
+"""Mission execution in AUTO, flown on point masses with the real commander and navigator."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mavpilot.commander import status as st
+from mavpilot.commander.commander import Commander
+from mavpilot.navigation import mission as ms
+from mavpilot.navigation.geodesy import DEFAULT_HOME as HOME, ned_to_lla
+from mavpilot.navigation.mission import Mission, MissionItem
+from mavpilot.navigation.navigator import Navigator
+from mavpilot.params import ParamStore
+from mavpilot.topics import VehicleState
+
+
+class Mass:
+    """Heli: tracks position targets (<= 6 m/s); wing: flies toward them at airspeed, 35 deg bank."""
+
+    def __init__(self, wing):
+        self.wing = wing
+        self.pos = np.array([0.0, 0.0, -60.0 if wing else 0.0])
+        self.vel, self.yaw = np.zeros(3), 0.0
+
+    def state(self, t_us):
+        return VehicleState(t_us, np.array([0, 0, self.yaw]), np.zeros(3), self.vel.copy(), self.pos.copy())
+
+    def step(self, sp, armed, dt):
+        if self.wing:
+            v = sp.airspeed_m_s
+            hdg = math.atan2(sp.pos_ned_m[1] - self.pos[1], sp.pos_ned_m[0] - self.pos[0])
+            if not math.isfinite(hdg):  # heading-hold setpoint
+                hdg = sp.yaw_rad
+            err = (hdg - self.yaw + math.pi) % (2 * math.pi) - math.pi
+            turn = 9.81 * math.tan(math.radians(35)) / v * dt
+            self.yaw += float(np.clip(err, -turn, turn))
+            vz = float(np.clip(0.5 * (sp.pos_ned_m[2] - self.pos[2]), -3, 3))
+            self.vel = np.array([v * math.cos(self.yaw), v * math.sin(self.yaw), vz])
+        elif armed:
+            cmd = np.nan_to_num(sp.vel_ned_m_s) + (sp.pos_ned_m - self.pos)
+            h = math.hypot(cmd[0], cmd[1])
+            cmd[:2] *= min(1.0, 6.0 / h) if h > 0 else 1.0
+            cmd[2] = float(np.clip(cmd[2], -2.5, 2.5))
+            self.vel = cmd
+        else:
+            self.vel = np.zeros(3)
+        self.pos = self.pos + self.vel * dt
+        if self.pos[2] > 0:
+            self.pos[2] = self.vel[2] = 0.0
+
+
+def item(cmd, n=None, e=None, alt=10.0, frame=ms.FRAME_GLOBAL_RELATIVE_ALT_INT, **kw):
+    x = y = 0
+    if n is not None:
+        lat, lon, _ = ned_to_lla([n, e, 0.0], HOME)
+        x, y = int(round(lat * 1e7)), int(round(lon * 1e7))
+    return MissionItem(0, frame, cmd, x=x, y=y, z=alt, **kw)
+
+
+HOME_ITEM = MissionItem(0, ms.FRAME_GLOBAL, ms.NAV_WAYPOINT, x=int(round(HOME.lat_deg * 1e7)),
+                        y=int(round(HOME.lon_deg * 1e7)), z=HOME.alt_m)
+
+
+class Auto:
+    """Arms in AUTO and flies; records reached events with time and position."""
+
+    def __init__(self, items, kind="helicopter", **params):
+        self.p = ParamStore()
+        self.cmdr = Commander(kind, self.p)
+        self.mission = Mission()
+        self.mission.replace_all(items)
+        self.nav = Navigator(kind, self.p, self.mission, HOME)
+        for k, v in params.items():
+            self.p.set(k, v)
+        self.sim = Mass(kind == "fixed_wing")
+        self.t_us, self.out = 0, None
+        self.reached: list[tuple[int, float, np.ndarray]] = []
+        self.outs = []
+        self.run(0.2)
+        assert self.cmdr.request_mode(self.cmdr.modes.number("AUTO"), 0)[0] == 0
+        assert self.cmdr.request_arm(True, False, 0)[0] == 0
+
+    def run(self, seconds, rate_hz=20):
+        dt_us = int(1e6 / rate_hz)
+        for _ in range(int(round(seconds * rate_hz))):
+            s = self.sim.state(self.t_us)
+            self.status = self.cmdr.update(self.t_us, s, self.out.status if self.out else None)
+            self.out = self.nav.update(self.t_us, s, self.status)
+            for seq in self.out.reached:
+                self.reached.append((seq, self.t_us * 1e-6, self.sim.pos.copy()))
+            self.outs.append(self.out)
+            self.sim.step(self.out.trajectory, self.status.armed, dt_us * 1e-6)
+            self.t_us += dt_us
+        return self
+
+    def seqs(self):
+        return [r[0] for r in self.reached]
+
+    def t_of(self, seq, nth=0):
+        return [t for s, t, _ in self.reached if s == seq][nth]
+
+
+def test_heli_mission_sequence_reached_events_and_landing():
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=10), item(ms.NAV_WAYPOINT, 30, 0, param2=2.0),
+              item(ms.NAV_WAYPOINT, 30, 30), item(ms.NAV_LAND, 0, 0)])
+    a.run(100)
+    assert a.seqs() == [1, 2, 3, 4]  # seq 0 (home, frame 0) is not flown
+    _, _, p_wp1 = a.reached[1]
+    assert math.hypot(p_wp1[0] - 30, p_wp1[1]) <= 2.0
+    assert a.out.mission_state == st.MISSION_COMPLETE
+    assert np.allclose(a.sim.pos, 0.0, atol=0.3) and not a.status.armed
+
+
+def test_mavsdk_style_seq0_is_flown():
+    a = Auto([item(ms.NAV_WAYPOINT, 0, 0, alt=5), item(ms.NAV_WAYPOINT, 10, 0, alt=5)])
+    a.run(30)
+    assert a.seqs() == [0, 1]
+
+
+def test_waypoint_hold_time_and_loiter_time():
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 10, 0, alt=5, param1=5.0),
+              item(ms.NAV_LOITER_TIME, 10, 10, alt=5, param1=8.0), item(ms.NAV_WAYPOINT, 0, 0, alt=5)])
+    a.run(80)
+    assert a.seqs() == [1, 2, 3, 4]
+    # leaving the held waypoint takes 5 s; reaching (10,10) from there takes >= 10/3 s
+    t_arrive3 = a.t_of(3) - 8.0
+    assert t_arrive3 - a.t_of(2) >= 5.0 + 10.0 / 3.0 - 0.1
+    p3 = a.reached[2][2]
+    assert math.hypot(p3[0] - 10, p3[1] - 10) < 1.0  # loitered on the point
+
+
+def test_loiter_turns_counts_turns():
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_LOITER_TURNS, 0, 0, alt=5, param1=2, param3=5.0),
+              item(ms.NAV_WAYPOINT, 0, 0, alt=5)])
+    a.run(30)
+    assert 2 not in a.seqs()
+    a.run(40)
+    assert a.seqs()[:2] == [1, 2]
+    swept = a.nav.f.swept_rad
+    assert swept == pytest.approx(4 * math.pi, abs=0.01)
+    # 2 turns of a 5 m circle at NAV_CIRC_M_S = 2 m/s, plus joining it
+    assert 31.4 <= a.t_of(2) - a.t_of(1) <= 40.0
+
+
+def test_do_jump_repeats_and_then_falls_through():
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 8, 0, alt=5),
+              item(ms.NAV_WAYPOINT, 0, 0, alt=5), item(ms.DO_JUMP, param1=2, param2=2, frame=ms.FRAME_MISSION),
+              item(ms.NAV_WAYPOINT, 0, 8, alt=5)])
+    a.run(120)
+    assert a.seqs() == [1, 2, 3, 2, 3, 2, 3, 4, 5]
+    assert a.out.mission_state == st.MISSION_COMPLETE
+
+
+def test_do_change_speed_changes_commanded_speed():
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 40, 0, alt=5),
+              item(ms.DO_CHANGE_SPEED, param1=1, param2=5.0, frame=ms.FRAME_MISSION),
+              item(ms.NAV_WAYPOINT, 0, 0, alt=5)])
+    a.run(45)
+    assert a.seqs() == [1, 2, 3, 4]
+    speed = lambda seq: max(math.hypot(*o.trajectory.vel_ned_m_s[:2]) for o in a.outs if o.mission_seq == seq)
+    v1, v2 = speed(2), speed(4)
+    assert v1 == pytest.approx(3.0, abs=1e-6) and v2 == pytest.approx(5.0, abs=1e-6)
+
+
+def test_mission_pauses_on_mode_change_and_resumes_item():
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 60, 0, alt=5),
+              item(ms.NAV_WAYPOINT, 0, 0, alt=5)])
+    a.run(16)  # on the way to seq 2
+    assert a.out.mission_seq == 2 and a.out.mission_state == st.MISSION_ACTIVE
+    a.cmdr.request_mode(5, a.t_us)  # LOITER
+    a.run(10)
+    held = a.sim.pos.copy()
+    assert a.out.mission_state == st.MISSION_PAUSED and a.out.mission_seq == 2
+    assert 5 < held[0] < 55 and np.linalg.norm(a.sim.vel) < 0.05
+    a.cmdr.request_mode(3, a.t_us)  # AUTO again
+    a.run(60)
+    assert a.seqs() == [1, 2, 3] and a.out.mission_state == st.MISSION_COMPLETE
+
+
+def test_set_current_and_start_mission_jump_to_seq():
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 20, 0, alt=5),
+              item(ms.NAV_WAYPOINT, 0, 20, alt=5)])
+    a.run(8)
+    a.mission.set_current(3)  # protocol SET_CURRENT while flying
+    a.run(30)
+    assert a.seqs() == [1, 3]
+    assert a.nav.start_mission(2) == (True, "")
+    a.cmdr.request_mode(5, a.t_us)
+    a.run(0.1)
+    a.cmdr.request_mode(3, a.t_us)
+    a.run(30)
+    assert a.seqs()[2:] == [2, 3]
+    assert a.nav.start_mission(9)[0] is False
+
+
+def test_heli_rtl_item_lands_at_home():
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 20, 20, alt=5),
+              item(ms.NAV_RETURN_TO_LAUNCH, alt=0)])
+    a.run(90)
+    assert a.seqs() == [1, 2, 3]
+    assert np.allclose(a.sim.pos, 0.0, atol=0.3) and not a.status.armed
+
+
+def test_wing_mission_acceptance_radius_and_loiter_turns():
+    a = Auto([HOME_ITEM, item(ms.NAV_WAYPOINT, 600, 0, alt=100, param2=60.0), item(ms.NAV_WAYPOINT, 600, 600, alt=100),
+              item(ms.NAV_LOITER_TURNS, 0, 300, alt=100, param1=1, param3=-100.0), item(ms.NAV_WAYPOINT, 0, 0, alt=100)],
+             kind="fixed_wing")
+    a.run(300)
+    assert a.seqs() == [1, 2, 3, 4]
+    p1 = a.reached[0][2]
+    assert 30.0 < math.hypot(p1[0] - 600, p1[1]) <= 60.0  # param2, not the 30 m default
+    assert a.out.trajectory.airspeed_m_s == pytest.approx(20.7)
+    assert a.out.mission_state == st.MISSION_COMPLETE
+
+
+def test_empty_mission_reports_no_mission_and_holds():
+    a = Auto([])
+    a.run(2)
+    assert a.out.mission_state == st.MISSION_NO_MISSION
+    assert a.nav.start_mission() == (False, "no mission loaded")
+
+
+def test_wing_loiter_unlimited_reports_arrival_and_circles_its_point():
+    a = Auto([HOME_ITEM, item(ms.NAV_LOITER_UNLIM, 400, 0, alt=80, param3=100.0)], kind="fixed_wing")
+    a.run(200)
+    assert a.seqs() == [1] and a.out.mission_state == st.MISSION_ACTIVE
+    r = math.hypot(a.sim.pos[0] - 400, a.sim.pos[1])
+    assert 90.0 < r < 110.0
