@@ -1,0 +1,102 @@
+"""The SITL plant process: ``python -m sitl --vehicle heli --port 4560``.
+
+Started by ``mavpilot sitl``; runnable alone for a PX4-style simulator
+link (see :mod:`sitl.plant_server`). Exit codes: 0 on SIGTERM/SIGINT or
+end of ``--duration``; 3 when the autopilot closes the link; 2 for bad
+arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+from mavpilot.models import VehicleFileError, load_vehicle
+from mavpilot.process import parse_home
+from sitl.plant_server import SIM_PORT_BASE, AutopilotGone, PlantServer
+from sitl.sensors import SensorConfig
+from sitl.world import World
+
+#: Sensor sample (= control tick) rate per vehicle kind: the laws' base rates.
+SENSOR_RATE_HZ = {"helicopter": 50.0, "fixed_wing": 30.0}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sitl", description="mavpilot SITL plant process")
+    p.add_argument("--vehicle", default="heli")
+    p.add_argument("--port", type=int, default=SIM_PORT_BASE, help="TCP port to serve (4560 + instance)")
+    p.add_argument("--speedup", type=float, default=1.0, help="times real time; 0 = as fast as possible")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT")
+    p.add_argument("--wind", default=None, metavar="SPEED,DIR", help="steady wind m/s from DIR degrees")
+    p.add_argument("--gusts", type=float, default=None, help="random gusts up to this speed (m/s)")
+    p.add_argument("--turbulence", default=None, choices=["light", "moderate", "severe"])
+    p.add_argument("--gps-outage", default=None, metavar="T0:T1", help="no GPS fix from T0 to T1 s")
+    p.add_argument("--start", default=None, choices=["ground", "airborne"])
+    p.add_argument("--alt", type=float, default=None, help="airborne start altitude (m)")
+    p.add_argument("--no-noise", action="store_true")
+    p.add_argument("--free-run", action="store_true", help="do not wait for actuators (no lockstep)")
+    p.add_argument("--duration", type=float, default=float("inf"), help="stop after this many sim seconds")
+    return p
+
+
+def world_from_args(args) -> World:
+    vehicle = load_vehicle(args.vehicle)
+    airborne = vehicle.kind == "fixed_wing" if args.start is None else args.start == "airborne"
+    start = {"airborne": airborne}
+    if args.alt is not None:
+        start["alt_m"] = args.alt
+    wind = {}
+    if args.wind:
+        try:
+            speed, direction = (float(v) for v in args.wind.split(","))
+        except ValueError:
+            raise SystemExit(f"sitl: --wind must be SPEED,DIR, got {args.wind!r}")
+        wind.update(speed_m_s=speed, direction_from_deg=direction)
+    if args.gusts is not None:
+        wind["gusts_max_m_s"] = args.gusts
+    if args.turbulence:
+        wind["turbulence"] = args.turbulence
+    sensors = {}
+    if args.gps_outage:
+        try:
+            t0, t1 = (float(v) for v in args.gps_outage.split(":"))
+        except ValueError:
+            raise SystemExit(f"sitl: --gps-outage must be T0:T1, got {args.gps_outage!r}")
+        sensors["gps_outages_s"] = ((t0, t1),)
+    cfg = SensorConfig.noise_free(**sensors) if args.no_noise else SensorConfig.from_dict(sensors)
+    return World(vehicle, start=start, sensors=cfg, wind=wind, seed=args.seed, home=parse_home(args.home))
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        world = world_from_args(args)
+    except (VehicleFileError, ValueError) as exc:
+        print(f"sitl: error: {exc}", file=sys.stderr)
+        return 2
+    server = PlantServer(world, SENSOR_RATE_HZ[world.vehicle.kind], args.port, speedup=args.speedup,
+                         lockstep=not args.free_run, duration_s=args.duration)
+
+    def _stop(signum, _frame):
+        raise SystemExit(0)
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    try:
+        server.listen()
+        server.accept()
+        return server.run()
+    except AutopilotGone as exc:
+        print(f"plant: {exc} at t = {server.steps * server.dt_s:.2f} s", file=sys.stderr, flush=True)
+        return 3
+    except OSError as exc:
+        print(f"plant: error: {exc}", file=sys.stderr, flush=True)
+        return 1
+    finally:
+        server.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,299 @@
+"""The ground-station side of one autopilot (ArduPilot's GCS_MAVLink job).
+
+:class:`GcsInterface` wires the MAVLink microservices (commands,
+parameters, missions, stream rates, FTP NAK) to a router, turns
+ground-station commands and setpoint messages into the autopilot's typed
+requests, and sends telemetry on each link's own schedule. Everything runs
+from :meth:`GcsInterface.tick`, called once per control tick with the
+simulation time; nothing here blocks or reads a wall clock.
+
+Setpoints (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET) are applied only
+in GUIDED, as ArduPilot does; elsewhere they are ignored (counted).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from mavpilot.commander.modes import ModeTable
+from mavpilot.commander.status import GcsLinkStatus
+from mavpilot.mavlink.commands import CommandDenied, CommandService, global_position
+from mavpilot.mavlink.ftp import FtpService
+from mavpilot.mavlink.gcs_telemetry import Telemetry
+from mavpilot.mavlink.mission_service import MissionService, mission_item_reached_msg
+from mavpilot.mavlink.params_service import ParamService
+from mavpilot.mavlink.statustext import StatusTextOut
+from mavpilot.mavlink.streams import StreamService
+from mavpilot.navigation.geodesy import lla_to_ned
+from mavpilot.navigation.mission import GLOBAL_FRAMES
+from mavpilot.topics import AttitudeSetpoint
+
+_M = mavlink2
+ACCEPTED, DENIED, UNSUPPORTED, FAILED = (_M.MAV_RESULT_ACCEPTED, _M.MAV_RESULT_DENIED,
+                                         _M.MAV_RESULT_UNSUPPORTED, _M.MAV_RESULT_FAILED)
+_POS_IGNORE, _VEL_IGNORE = 0b111, 0b111 << 3
+_YAW_IGNORE, _YAW_RATE_IGNORE = 1 << 10, 1 << 11
+_MAX_BYTES_PER_LINK = 16384  # per tick: bounds the work a flood can cause
+
+
+class GcsInterface:
+    """See the module docstring. ``router`` already holds the ground-station links."""
+
+    def __init__(self, autopilot, router, sysid: int = 1) -> None:
+        self.ap = autopilot
+        self.router = router
+        self.sysid = sysid
+        self.modes = ModeTable(autopilot.kind)
+        self.telemetry = Telemetry(autopilot, sysid)
+        self.commands = CommandService(router, clock=self._now_us, sysid=sysid)
+        self.params = ParamService(autopilot.params, router, sysid=sysid)
+        self.missions = MissionService(autopilot.mission, router.send, params=autopilot.params,
+                                       on_guided_goto=self._guided_goto, sysid=sysid)
+        self.streams = StreamService(router, sysid=sysid)
+        self.ftp = FtpService(router, sysid=sysid)
+        self.text = StatusTextOut(router)
+        for svc in (self.commands, self.params, self.missions, self.streams, self.ftp):
+            svc.subscribe(router)
+        self.streams.register_commands(self.commands)
+        for cmd_id, fn in self.missions.command_handlers().items():
+            self.commands.register(cmd_id, fn)
+        self._register_commands()
+        router.subscribe("SET_POSITION_TARGET_LOCAL_NED", self._on_target_local)
+        router.subscribe("SET_POSITION_TARGET_GLOBAL_INT", self._on_target_global)
+        router.subscribe("SET_ATTITUDE_TARGET", self._on_attitude_target)
+        router.subscribe("SET_MODE", self._on_set_mode)
+        router.subscribe("HEARTBEAT", self._on_heartbeat)
+        router.subscribe_all(self._on_any)
+        self._gcs_hb_count = 0
+        self._gcs_last_hb_us = -1
+        self._gcs_last_msg_us = -1
+        self._last_announce = None
+        self.setpoints_ignored = 0
+
+    # -- the tick ---------------------------------------------------------------
+    def tick(self, t_us: int) -> None:
+        self.router.poll(t_us, _MAX_BYTES_PER_LINK)
+        self.ap.gcs_link = GcsLinkStatus(self._gcs_hb_count > 0, self._gcs_last_hb_us,
+                                         self._gcs_hb_count, self._gcs_last_msg_us)
+        self.params.tick(t_us)
+        self.missions.tick(t_us)
+        self._announce(t_us)
+        for link_id in self.router.links():
+            for name in self.streams.due(link_id, t_us):
+                msg = self.telemetry.build(name)
+                if msg is not None:
+                    self.router.send_link(link_id, msg)
+
+    def _announce(self, t_us: int) -> None:
+        """Events since the last tick: STATUSTEXT, MISSION_ITEM_REACHED, and an
+        immediate HEARTBEAT after an arm/disarm or mode change."""
+        ev = self.ap.pop_events()
+        for severity, text in ev.messages:
+            self.text.send(severity, text)
+        for seq in ev.reached:
+            self.router.send(mission_item_reached_msg(seq))
+            self.router.send(self.telemetry.mission_current())
+        st = self.ap.status
+        if st is not None:
+            key = (st.armed, st.custom_mode)
+            if key != self._last_announce:
+                if self._last_announce is not None:
+                    self.router.send(self.telemetry.heartbeat())
+                self._last_announce = key
+        if self.ap.nav is not None:
+            self.missions.mission_state = self.ap.nav.mission_state
+
+    def _now_us(self) -> int:
+        return self.ap.state.timestamp_us if self.ap.state is not None else 0
+
+    # -- link status ------------------------------------------------------------
+    def _on_heartbeat(self, msg, src) -> None:
+        if msg.type == _M.MAV_TYPE_GCS:
+            self._gcs_hb_count += 1
+            self._gcs_last_hb_us = self._now_us()
+
+    def _on_any(self, msg, src) -> None:
+        self._gcs_last_msg_us = self._now_us()
+
+    # -- commands -----------------------------------------------------------------
+    def _register_commands(self) -> None:
+        reg = self.commands.register
+        reg(_M.MAV_CMD_COMPONENT_ARM_DISARM, self._cmd_arm)
+        reg(_M.MAV_CMD_DO_SET_MODE, self._cmd_set_mode)
+        reg(_M.MAV_CMD_NAV_TAKEOFF, self._cmd_takeoff)
+        reg(_M.MAV_CMD_NAV_LAND, self._cmd_land)
+        reg(_M.MAV_CMD_NAV_RETURN_TO_LAUNCH, self._cmd_rtl)
+        reg(_M.MAV_CMD_DO_REPOSITION, self._cmd_reposition)
+        reg(_M.MAV_CMD_DO_CHANGE_SPEED, self._cmd_change_speed)
+        reg(_M.MAV_CMD_MISSION_START, self._cmd_mission_start)
+
+    @staticmethod
+    def _result(ok_reason: tuple) -> tuple[int, str]:
+        ok, reason = ok_reason
+        if isinstance(ok, bool):
+            return (ACCEPTED, "") if ok else (DENIED, reason)
+        return int(ok), reason
+
+    def _mode(self, name: str) -> tuple[int, str]:
+        try:
+            number = self.modes.number(name)
+        except (KeyError, ValueError):
+            return UNSUPPORTED, f"no {name} mode on a {self.ap.kind}"
+        return self.ap.set_mode(number)
+
+    def _cmd_arm(self, req):
+        if req.p1 not in (0.0, 1.0):
+            raise CommandDenied(f"ARM_DISARM param1 must be 0 or 1, got {req.p1:g}")
+        return self.ap.arm(req.p1 == 1.0, force=int(req.p2) == 21196)
+
+    def _cmd_set_mode(self, req):
+        if not int(req.p1) & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            raise CommandDenied("DO_SET_MODE needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED in param1")
+        return self.ap.set_mode(int(req.p2))
+
+    def _cmd_takeoff(self, req):
+        alt = req.p7
+        if not (math.isfinite(alt) and alt > 0):
+            raise CommandDenied(f"takeoff altitude must be > 0 m, got {alt:g}")
+        if self.ap.kind == "fixed_wing":
+            result = self._mode("TAKEOFF")
+            if result[0] != ACCEPTED:
+                return result
+        elif self.ap.status is None or self.ap.status.mode_name != "GUIDED":
+            return DENIED, "takeoff needs GUIDED mode"
+        return self._result(self.ap.takeoff(alt))
+
+    def _cmd_land(self, req):
+        if self.ap.kind == "fixed_wing":
+            return UNSUPPORTED, "the wing lands by a mission ending in NAV_LAND"
+        return self._mode("LAND")
+
+    def _cmd_rtl(self, req):
+        return self._mode("RTL")
+
+    def _cmd_reposition(self, req):
+        lat, lon, alt = global_position(req)
+        if not (math.isfinite(lat) and math.isfinite(lon)):
+            raise CommandDenied("DO_REPOSITION needs a latitude and longitude")
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise CommandDenied(f"DO_REPOSITION position {lat:g}, {lon:g} is out of range")
+        ned = lla_to_ned(lat, lon, 0.0, self.ap.home)
+        if math.isfinite(alt):
+            frame = req.frame if req.is_int else _M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            ned[2] = (self.ap.home.alt_m - alt) if frame in GLOBAL_FRAMES else -alt
+        else:
+            ned[2] = self.ap.state.pos_ned_m[2] if self.ap.state is not None else 0.0
+        if self.ap.status is None or self.ap.status.mode_name != "GUIDED":
+            if not int(req.p2) & _M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
+                return DENIED, "DO_REPOSITION outside GUIDED without the change-mode flag"
+            result = self._mode("GUIDED")
+            if result[0] != ACCEPTED:
+                return result
+        return self._result(self.ap.reposition(ned))
+
+    def _cmd_change_speed(self, req):
+        if not (math.isfinite(req.p2) and req.p2 > 0):
+            raise CommandDenied(f"DO_CHANGE_SPEED speed must be > 0 m/s, got {req.p2:g}")
+        return self._result(self.ap.change_speed(req.p2))
+
+    def _cmd_mission_start(self, req):
+        if len(self.ap.mission) == 0:
+            return DENIED, "no mission"
+        first = int(req.p1) if math.isfinite(req.p1) and req.p1 > 0 else None
+        result = self._mode("AUTO")
+        if result[0] != ACCEPTED:
+            return result
+        return self._result(self.ap.start_mission(first))
+
+    def _on_set_mode(self, msg, src) -> None:
+        """The SET_MODE message (pymavlink's set_mode): answered with COMMAND_ACK(11), as ArduPilot does."""
+        if msg.target_system not in (0, self.sysid):
+            return
+        if msg.base_mode & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result, reason = self.ap.set_mode(int(msg.custom_mode))
+        else:
+            result, reason = DENIED, "SET_MODE needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED"
+        self.router.send(_M.MAVLink_command_ack_message(_M.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
+                                                        src.sysid, src.compid), to=src)
+        if reason and result != ACCEPTED:
+            self.text.send(_M.MAV_SEVERITY_WARNING, reason, to=src)
+
+    # -- guided targets ------------------------------------------------------------
+    def _guided_ok(self) -> bool:
+        st = self.ap.status
+        if st is None or st.mode_name != "GUIDED" or self.ap.state is None:
+            self.setpoints_ignored += 1
+            return False
+        return True
+
+    def _guided_goto(self, item, src) -> int:
+        if not self._guided_ok():
+            return _M.MAV_MISSION_DENIED
+        ned = lla_to_ned(item.lat_deg, item.lon_deg, 0.0, self.ap.home)
+        ned[2] = -item.alt_above_home_m(self.ap.home.alt_m)
+        ok, _ = self.ap.reposition(ned)
+        return _M.MAV_MISSION_ACCEPTED if ok else _M.MAV_MISSION_ERROR
+
+    def _apply_target(self, pos, vel, mask: int, yaw: float, yaw_rate: float) -> None:
+        pos = None if mask & _POS_IGNORE == _POS_IGNORE else pos
+        vel = None if mask & _VEL_IGNORE == _VEL_IGNORE else vel
+        yaw = math.nan if mask & _YAW_IGNORE else yaw
+        yaw_rate = math.nan if mask & _YAW_RATE_IGNORE else yaw_rate
+        if pos is not None and not np.all(np.isfinite(pos)):
+            pos = None
+        if vel is not None and not np.all(np.isfinite(vel)):
+            vel = None
+        ok, reason = self.ap.guided_target(pos, vel, yaw, yaw_rate)
+        if not ok:
+            self.setpoints_ignored += 1
+
+    def _on_target_local(self, msg, src) -> None:
+        if msg.target_system not in (0, self.sysid) or not self._guided_ok():
+            return
+        pos = np.array((msg.x, msg.y, msg.z), float)
+        vel = np.array((msg.vx, msg.vy, msg.vz), float)
+        frame = msg.coordinate_frame
+        state = self.ap.state
+        if frame in (_M.MAV_FRAME_BODY_NED, _M.MAV_FRAME_BODY_OFFSET_NED, _M.MAV_FRAME_LOCAL_OFFSET_NED):
+            c, s = math.cos(state.euler_rad[2]), math.sin(state.euler_rad[2])
+            if frame != _M.MAV_FRAME_LOCAL_OFFSET_NED:  # body frames: rotate by yaw
+                pos = np.array((c * pos[0] - s * pos[1], s * pos[0] + c * pos[1], pos[2]))
+                vel = np.array((c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], vel[2]))
+            pos = pos + state.pos_ned_m
+        elif frame != _M.MAV_FRAME_LOCAL_NED:
+            self.setpoints_ignored += 1
+            return
+        self._apply_target(pos, vel, msg.type_mask, msg.yaw, msg.yaw_rate)
+
+    def _on_target_global(self, msg, src) -> None:
+        if msg.target_system not in (0, self.sysid) or not self._guided_ok():
+            return
+        frame = msg.coordinate_frame
+        if frame not in (_M.MAV_FRAME_GLOBAL_INT, _M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                         _M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, _M.MAV_FRAME_GLOBAL,
+                         _M.MAV_FRAME_GLOBAL_RELATIVE_ALT):
+            self.setpoints_ignored += 1
+            return
+        pos = lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, 0.0, self.ap.home)
+        pos[2] = (self.ap.home.alt_m - msg.alt) if frame in GLOBAL_FRAMES else -msg.alt
+        vel = np.array((msg.vx, msg.vy, msg.vz), float)
+        self._apply_target(pos, vel, msg.type_mask, msg.yaw, msg.yaw_rate)
+
+    def _on_attitude_target(self, msg, src) -> None:
+        if msg.target_system not in (0, self.sysid) or not self._guided_ok():
+            return
+        if msg.type_mask & 128:  # attitude ignored: rates-only targets are not supported
+            self.setpoints_ignored += 1
+            return
+        w, x, y, z = (float(v) for v in msg.q)
+        if not all(math.isfinite(v) for v in (w, x, y, z)) or abs(w * w + x * x + y * y + z * z - 1) > 0.1:
+            self.setpoints_ignored += 1
+            return
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        thrust = math.nan if msg.type_mask & 64 else float(msg.thrust)
+        self.ap.attitude_target(AttitudeSetpoint(self._now_us(), roll, pitch, yaw, thrust=thrust))
