@@ -360,8 +360,12 @@ class Commander:
                 self._say(st.SEV_NOTICE, f"GPS restored: resuming {self._spec.name}")
 
     def _compute_prearm(self) -> tuple[str, ...]:
-        return prearm_failures(self._state, self._spec, self.params["ARM_TILT_DEG"],
-                               self._crashed, self._battery.low, self._fence_reason)
+        failures = prearm_failures(self._state, self._spec, self.params["ARM_TILT_DEG"],
+                                   self._crashed, self._battery.low, self._fence_reason)
+        if self._gps_fallback and self._spec.needs_position and not failures:
+            # Position is back but not yet steady for FS_GPS_RESUME_S (e.g. just after boot).
+            failures = failures + (f"{self._spec.name}: waiting for a steady position estimate",)
+        return failures
 
     def _status(self, state: VehicleState) -> st.CommanderStatus:
         spec = self._spec
