@@ -1,0 +1,1 @@
+"""Monte-Carlo campaigns: spec -> plan -> runs (pool or Ray) -> table, summary, plots. See docs/campaigns.md."""
