@@ -64,7 +64,7 @@ def _add_sitl(sub) -> None:
     p.add_argument("--law", default=None, help="heli: cascaded | lqg; elevon: designed | field")
     p.add_argument("--speedup", type=float, default=1.0, help="times real time; 0 = as fast as possible")
     p.add_argument("--instance", type=int, default=0, help="instance number N (port offsets)")
-    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id of instance 0 (instance N gets sysid+N)")
+    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
     p.add_argument("--home", default=None, metavar="LAT,LON,ALT", help="home position (default: CMAC, Canberra)")
     p.add_argument("--seed", type=int, default=1, help="seed for every noise source")
     p.add_argument("--out", action="append", default=[], metavar="ADDR",

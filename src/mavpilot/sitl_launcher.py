@@ -93,7 +93,7 @@ def plant_argv(args, instance: int, sim_port: int) -> list[str]:
 
 def autopilot_argv(args, instance: int, ports: InstancePorts) -> list[str]:
     argv = [sys.executable, "-m", "mavpilot.cli", "autopilot", "--vehicle", args.vehicle,
-            "--sim", f"tcp:127.0.0.1:{ports.sim_port}", "--sysid", str(args.sysid + instance),
+            "--sim", f"tcp:127.0.0.1:{ports.sim_port}", "--sysid", str(args.sysid),
             "--out", f"tcpin:0.0.0.0:{ports.tcp_port}"]
     if args.law:
         argv += ["--law", args.law]
@@ -114,7 +114,7 @@ def main(args) -> int:
     time.sleep(0.3)  # let the plant bind before the autopilot connects (it retries anyway)
     ap = _Child("autopilot", autopilot_argv(args, args.instance, ports), echo=args.verbose)
     children = [plant, ap]
-    print(f"mavpilot sitl: {args.vehicle} instance {args.instance} (sysid {args.sysid + args.instance}), "
+    print(f"mavpilot sitl: {args.vehicle} instance {args.instance} (sysid {args.sysid}), "
           f"speedup {args.speedup:g}, seed {args.seed}", flush=True)
     print(f"  plant pid {plant.proc.pid}, autopilot pid {ap.proc.pid}", flush=True)
     print(f"  ground stations: udp 127.0.0.1:{GCS_UDP_PORT} (QGroundControl, MAVProxy "

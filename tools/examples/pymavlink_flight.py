@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 
-from pymavlink import mavutil, mavwp
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: speak MAVLink 2 like the vehicle
+from pymavlink import mavutil, mavwp  # noqa: E402
 
 MAV = mavutil.mavlink
 # type_mask for "position only" (ignore velocity, acceleration, yaw, yaw rate).
@@ -115,7 +117,7 @@ def upload_mission(m, items: list[tuple[float, float, float]], home) -> None:
     for seq, (fr, cmd, lat, lon, alt) in enumerate(rows):
         loader.add(MAV.MAVLink_mission_item_int_message(
             m.target_system, m.target_component, seq, fr, cmd, 0, 1, 0, 2.0, 0, math.nan,
-            int(lat * 1e7), int(lon * 1e7), alt, MAV.MAV_MISSION_TYPE_MISSION))
+            int(lat * 1e7), int(lon * 1e7), alt))
     m.mav.mission_count_send(m.target_system, m.target_component, loader.count(), MAV.MAV_MISSION_TYPE_MISSION)
     while True:
         msg = recv(m, ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), 10)
