@@ -1,0 +1,330 @@
+"""The formation over MAVLink: track every vehicle, bring followers up, stream guided targets.
+
+Works with any autopilot that flies SET_POSITION_TARGET_GLOBAL_INT in its
+guided mode: ArduPilot (mode GUIDED, number from pymavlink's mode table for
+the heartbeat's vehicle type) and PX4 (OFFBOARD; that path is written to
+PX4's documented order but not yet flown). Followers, per autopilot:
+
+- ArduPilot: GUIDED -> arm -> MAV_CMD_NAV_TAKEOFF (if on the ground) -> climb -> formation
+- PX4: arm -> MAV_CMD_NAV_TAKEOFF -> climb -> setpoints streaming + OFFBOARD -> formation
+
+Targets go at FORM_RATE_HZ of *vehicle* time (the fleet clock of
+:mod:`.tracks`) as SET_POSITION_TARGET_GLOBAL_INT, frame
+GLOBAL_RELATIVE_ALT_INT (altitude above that follower's own home),
+position + velocity + yaw, to each follower's sysid / compid 1. The leader is
+never commanded (except :meth:`FormationController.start_leader_mission`).
+A follower that leaves its guided mode or disarms (a pilot, a failsafe) is
+released and not fought over. Positions are GLOBAL_POSITION_INT (LOCAL_POSITION_NED
+is about each vehicle's own origin, which differ between vehicles); heading
+and yaw rate are ATTITUDE; truth for scoring is SIM_STATE with ``lat_int``.
+
+The tool is a client, so two things use the wall clock: command retries
+(every 0.5 s, as MAVSDK does) and the 1 Hz GCS heartbeat, which arms the
+vehicles' own GCS-link failsafe (a follower whose link is lost fails safe by
+itself). Every control decision and staleness test runs on vehicle time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from mavpilot.formation.core import FollowerCommand, FormationCore
+from mavpilot.formation.link import MavRouter
+from mavpilot.formation.shapes import FormationError, default_params
+from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned, ned_to_lla
+from mavpilot.params import ParamStore
+
+_M = mavlink2
+_RETRY_WALL_S = 0.5
+_MAX_TRIES = 40
+_TYPE_MASK = (_M.POSITION_TARGET_TYPEMASK_AX_IGNORE | _M.POSITION_TARGET_TYPEMASK_AY_IGNORE
+              | _M.POSITION_TARGET_TYPEMASK_AZ_IGNORE | _M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+_SEQ_ARDUPILOT = ("mode", "arm", "takeoff", "climb", "formation")
+_SEQ_PX4 = ("arm", "takeoff", "climb", "mode", "formation")
+
+
+@dataclass
+class VehicleLink:
+    """What the controller knows of one vehicle's identity and state."""
+
+    sysid: int
+    mav_type: int = -1
+    autopilot: int = -1
+    custom_mode: int = -1
+    armed: bool = False
+    landed_state: int = _M.MAV_LANDED_STATE_UNDEFINED
+    time_boot_ms: int = 0
+    rel_alt_m: float = math.nan
+    home_alt_m: float = math.nan  # MSL altitude of its home (GLOBAL_POSITION_INT alt - relative_alt)
+    phase: str = "wait"
+    tries: int = 0
+    next_try_wall_s: float = 0.0
+    rates_requested: bool = False
+    has_attitude: bool = False
+
+    @property
+    def px4(self) -> bool:
+        return self.autopilot == _M.MAV_AUTOPILOT_PX4
+
+    def guided_request(self) -> tuple[float, float, float]:
+        """DO_SET_MODE params 1-3 for this autopilot's guided mode."""
+        if self.px4:
+            base, main, sub = mavutil.px4_map["OFFBOARD"]
+            return float(base), float(main), float(sub)
+        mapping = mavutil.mode_mapping_byname(self.mav_type) or {}
+        if "GUIDED" not in mapping:
+            raise FormationError(f"vehicle {self.sysid}: no GUIDED mode for MAV_TYPE {self.mav_type}")
+        return float(_M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mapping["GUIDED"]), 0.0
+
+    @property
+    def guided(self) -> bool:
+        if self.custom_mode < 0:
+            return False
+        if self.px4:
+            return ((self.custom_mode >> 16) & 0xFF) == mavutil.px4_map["OFFBOARD"][1]
+        return self.custom_mode == int(self.guided_request()[1])
+
+    @property
+    def on_ground(self) -> bool:
+        if self.landed_state != _M.MAV_LANDED_STATE_UNDEFINED:
+            return self.landed_state == _M.MAV_LANDED_STATE_ON_GROUND
+        return not (self.rel_alt_m > 1.0)
+
+
+class FormationController:
+    """Leader-follower formation over one MAVLink endpoint carrying every vehicle.
+
+    Parameters
+    ----------
+    connect : str
+        Address(es), comma separated: ``udpin:0.0.0.0:14550`` (default SITL
+        team port), ``tcp:HOST:PORT``, ``udpout:HOST:PORT``...
+    leader, followers : int, sequence of int
+        System ids; followers in priority order.
+    shape, offsets, frame :
+        As :class:`.core.FormationCore`.
+    spacing_m, min_sep_m : float, optional
+        Override FORM_SPACING_M / FORM_MIN_SEP_M.
+    params : ParamStore, optional
+        Holds :func:`.shapes.param_defs`.
+    takeoff : bool
+        Bring followers up (guided mode, arm, take off) if they are not.
+    log : callable, optional
+        Called with one line of text per event.
+    """
+
+    def __init__(self, connect: str, leader: int, followers, shape: str = "wedge", offsets=None,
+                 frame: str = "heading", spacing_m: float | None = None, min_sep_m: float | None = None,
+                 params: ParamStore | None = None, takeoff: bool = True, log=None) -> None:
+        self.p = params if params is not None else default_params()
+        if spacing_m is not None:
+            self.p.set("FORM_SPACING_M", float(spacing_m))
+        if min_sep_m is not None:
+            self.p.set("FORM_MIN_SEP_M", float(min_sep_m))
+        self.core = FormationCore(leader, followers, shape=shape, offsets=offsets, frame=frame, params=self.p)
+        self.router = MavRouter(connect)
+        self.vehicles = {s: VehicleLink(s) for s in [int(leader), *self.core.followers]}
+        self.takeoff = bool(takeoff)
+        self.origin: GeoOrigin | None = None
+        self.log = log or (lambda line: None)
+        self.setpoints_sent = 0
+        self._next_hb_wall_s = 0.0
+        self._events_logged = 0
+        self._start_fleet_s = math.nan
+
+    # -- API ---------------------------------------------------------------------
+    def set_formation(self, shape=None, spacing_m=None, offsets=None, frame=None) -> None:
+        """Change shape / spacing / offsets / frame at run time (slots move at FORM_RECFG_M_S)."""
+        self.core.set_formation(shape=shape, spacing_m=spacing_m, offsets=offsets, frame=frame)
+        self.core.metrics.add_event(self.now_s, self.core.leader, "reconfigure",
+                                    f"{self.core.shape} spacing {self.p['FORM_SPACING_M']:g} m, {self.core.frame}")
+
+    def cut_link(self, sysid: int) -> None:
+        """Simulate a lost radio link to one vehicle: drop its traffic both ways."""
+        self.router.cut(sysid)
+
+    def restore_link(self, sysid: int) -> None:
+        self.router.restore(sysid)
+
+    def reset_metrics(self) -> None:
+        """Score from now on (call once the formation has assembled)."""
+        self.core.metrics.reset_flight()
+
+    def start_leader_mission(self) -> None:
+        """MAV_CMD_MISSION_START to the leader (the only command it ever gets)."""
+        self._command(self.core.leader, _M.MAV_CMD_MISSION_START, 0, 0)
+
+    @property
+    def now_s(self) -> float:
+        """Fleet (vehicle) time, s."""
+        return self.core.clock.now_s
+
+    def phases(self) -> dict[int, str]:
+        return {s: v.phase for s, v in self.vehicles.items() if s != self.core.leader}
+
+    def in_formation(self) -> list[int]:
+        """Followers engaged and live."""
+        return [s for s in self.core.followers if s in self.core.engaged and s not in self.core.lost]
+
+    def summary(self) -> dict:
+        """Metrics (see :class:`.metrics.FormationMetrics`) plus phases and counters."""
+        out = self.core.metrics.summary()
+        out.update({"phases": {str(k): v for k, v in self.phases().items()},
+                    "lost": sorted(self.core.lost), "setpoints_sent": self.setpoints_sent,
+                    "flight_s": None if math.isnan(self._start_fleet_s) else round(self.now_s - self._start_fleet_s, 2),
+                    "shape": self.core.shape, "frame": self.core.frame,
+                    "spacing_m": self.p["FORM_SPACING_M"], "min_sep_m": self.p["FORM_MIN_SEP_M"]})
+        return out
+
+    def run(self, duration_s: float | None = None, wall_timeout_s: float = 600.0, until=None) -> dict:
+        """Poll until ``duration_s`` of vehicle time has passed (from the first message),
+        ``until(self)`` is true, or the wall-clock backstop expires; returns :meth:`summary`."""
+        wall_end = time.monotonic() + wall_timeout_s
+        start = self.now_s
+        while time.monotonic() < wall_end:
+            self.poll(0.01)
+            if math.isnan(start):
+                start = self.now_s
+            if duration_s is not None and math.isfinite(start) and self.now_s - start >= duration_s:
+                break
+            if until is not None and until(self):
+                break
+        return self.summary()
+
+    def close(self) -> None:
+        self.router.close()
+
+    # -- the loop ----------------------------------------------------------------
+    def poll(self, timeout_s: float = 0.01) -> None:
+        """Handle what arrived, advance the followers' start-up, send due targets."""
+        for msg in self.router.poll(timeout_s):
+            sid = msg.get_srcSystem()
+            if sid in self.vehicles and msg.get_srcComponent() == 1:
+                self._handle(self.vehicles[sid], msg)
+        wall = time.monotonic()
+        if wall >= self._next_hb_wall_s:
+            self._next_hb_wall_s = wall + 1.0
+            self.router.broadcast(_M.MAVLink_heartbeat_message(
+                _M.MAV_TYPE_GCS, _M.MAV_AUTOPILOT_INVALID, 0, 0, _M.MAV_STATE_ACTIVE, 3))
+        for v in self.vehicles.values():
+            if v.sysid != self.core.leader and v.sysid not in self.router.cut_ids:
+                self._advance(v, wall)
+        if self.core.due():
+            if math.isnan(self._start_fleet_s):
+                self._start_fleet_s = self.now_s
+            for cmd in self.core.step():
+                self._send_target(cmd)
+        events = self.core.metrics.events
+        while self._events_logged < len(events):
+            ev = events[self._events_logged]
+            self._events_logged += 1
+            self.log(f"t={ev['t_s']:.1f} s vehicle {ev['sysid']}: {ev['event']} {ev['detail']}".rstrip())
+
+    def _handle(self, v: VehicleLink, msg) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type == _M.MAV_TYPE_GCS:
+                return
+            v.mav_type, v.autopilot, v.custom_mode = msg.type, msg.autopilot, msg.custom_mode
+            v.armed = bool(msg.base_mode & _M.MAV_MODE_FLAG_SAFETY_ARMED)
+            if not v.rates_requested:
+                v.rates_requested = True
+                for mid in (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, _M.MAVLINK_MSG_ID_ATTITUDE):
+                    self._command(v.sysid, _M.MAV_CMD_SET_MESSAGE_INTERVAL, mid,
+                                  1e6 / self.p["FORM_RATE_HZ"])
+        elif kind == "GLOBAL_POSITION_INT":
+            v.time_boot_ms = msg.time_boot_ms
+            alt_m = msg.alt * 1e-3
+            v.rel_alt_m, v.home_alt_m = msg.relative_alt * 1e-3, alt_m - msg.relative_alt * 1e-3
+            lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+            if self.origin is None:
+                self.origin = GeoOrigin(lat, lon, alt_m)
+            yaw = math.radians(msg.hdg * 0.01) if msg.hdg != 65535 and not v.has_attitude else math.nan
+            try:
+                self.core.observe(v.sysid, msg.time_boot_ms * 1e-3, lla_to_ned(lat, lon, alt_m, self.origin),
+                                  np.array([msg.vx, msg.vy, msg.vz]) * 0.01, yaw)
+            except ValueError:
+                pass  # a corrupt report is ignored; silence is what counts as loss
+        elif kind == "ATTITUDE":
+            v.has_attitude = True
+            self.core.observe_attitude(v.sysid, msg.time_boot_ms * 1e-3, msg.yaw, msg.yawspeed)
+        elif kind == "SIM_STATE" and self.origin is not None and (msg.lat_int or msg.lon_int):
+            try:
+                self.core.observe_truth(v.sysid, lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt,
+                                                            self.origin), [msg.vn, msg.ve, msg.vd])
+            except ValueError:
+                pass
+        elif kind == "EXTENDED_SYS_STATE":
+            v.landed_state = msg.landed_state
+        elif kind == "COMMAND_ACK" and msg.result not in (_M.MAV_RESULT_ACCEPTED, _M.MAV_RESULT_IN_PROGRESS):
+            self.core.metrics.add_event(self.now_s, v.sysid, "command_refused",
+                                        f"command {msg.command} result {msg.result}")
+
+    def _advance(self, v: VehicleLink, wall: float) -> None:
+        seq = _SEQ_PX4 if v.px4 else _SEQ_ARDUPILOT
+        if v.phase == "wait":
+            if v.mav_type < 0 or not self.core.tracks[v.sysid].known:
+                return
+            v.phase = seq[0] if self.takeoff else "formation"
+            if not self.takeoff:
+                self.core.engage(v.sysid)
+        if v.phase == "formation":
+            if (not v.guided or not v.armed) and v.sysid in self.core.engaged and v.sysid not in self.core.lost:
+                self.core.engage(v.sysid, False)
+                v.phase = "released"
+                self.core.metrics.add_event(self.now_s, v.sysid, "released",
+                                            f"left guided mode (custom_mode {v.custom_mode}, armed {v.armed})")
+            return
+        if v.phase == "released":
+            return
+        done = {"mode": v.guided, "arm": v.armed,
+                "takeoff": not v.on_ground or v.rel_alt_m > 0.5,
+                "climb": v.rel_alt_m >= self.p["FORM_TKOFF_ALT"] - 1.0}[v.phase]
+        if v.phase == "arm" and v.armed and not v.on_ground and not v.px4:
+            v.phase = "formation"  # already flying in guided: nothing to take off
+            self.core.engage(v.sysid)
+            return
+        if done:
+            nxt = seq[seq.index(v.phase) + 1]
+            v.phase, v.tries, v.next_try_wall_s = nxt, 0, 0.0
+            if nxt == "formation" or (v.px4 and nxt == "mode"):
+                self.core.engage(v.sysid)  # PX4 needs setpoints streaming before OFFBOARD
+            return
+        if v.phase == "climb" or wall < v.next_try_wall_s:
+            return
+        if v.tries >= _MAX_TRIES:
+            v.phase = "released"
+            self.core.metrics.add_event(self.now_s, v.sysid, "start_failed", f"no success at step {seq}")
+            return
+        v.tries += 1
+        v.next_try_wall_s = wall + _RETRY_WALL_S
+        if v.phase == "mode":
+            self._command(v.sysid, _M.MAV_CMD_DO_SET_MODE, *v.guided_request())
+        elif v.phase == "arm":
+            self._command(v.sysid, _M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        elif v.phase == "takeoff":
+            self._command(v.sysid, _M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                          self.p["FORM_TKOFF_ALT"])
+
+    def _command(self, sysid: int, command: int, *params: float) -> None:
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        self.router.send(_M.MAVLink_command_long_message(sysid, 1, int(command), 0, *p[:7]), sysid)
+
+    def _send_target(self, cmd: FollowerCommand) -> None:
+        v = self.vehicles[cmd.sysid]
+        if self.origin is None or not math.isfinite(v.home_alt_m):
+            return
+        lat, lon, alt_msl = ned_to_lla(cmd.pos_ned_m, self.origin)
+        vel = cmd.vel_ned_m_s
+        msg = _M.MAVLink_set_position_target_global_int_message(
+            v.time_boot_ms & 0xFFFFFFFF, cmd.sysid, 1, _M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, _TYPE_MASK,
+            int(round(lat * 1e7)), int(round(lon * 1e7)), float(alt_msl - v.home_alt_m),
+            float(vel[0]), float(vel[1]), float(vel[2]), 0.0, 0.0, 0.0, float(cmd.yaw_rad), 0.0)
+        if self.router.send(msg, cmd.sysid):
+            self.setpoints_sent += 1
