@@ -135,6 +135,9 @@ def dryden_sigma_length(alt_m: float, intensity: str) -> tuple[float, float, flo
     return sigma_w / k ** 0.4, sigma_w, h / k ** 1.2 / FT_PER_M, h / FT_PER_M
 
 
+_R_GRID = 0.02  # log-spacing of the cached discretisations of the step ratio r
+
+
 def _second_order(r: float) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, float]]:
     """Exact discretisation of (1 + sqrt3 s)/(1 + s)^2 driven by unit white noise, step r (in tau)."""
     A = np.array([[0.0, 1.0], [-1.0, -2.0]])
@@ -184,10 +187,12 @@ class WindModel:
 
     def _so(self, r: float):
         # Beyond 20 tau the samples are independent: clamp (keeps Van Loan's expm finite).
-        key = float(f"{min(r, 20.0):.3g}")
-        m = self._cache.get(key)
+        # A 2 % logarithmic grid keeps the cache small while airspeed wanders
+        # (each new step ratio would otherwise cost an expm).
+        k = round(math.log(max(min(r, 20.0), 1e-6)) / _R_GRID)
+        m = self._cache.get(k)
         if m is None:
-            m = self._cache[key] = _second_order(key)
+            m = self._cache[k] = _second_order(math.exp(k * _R_GRID))
         return m
 
     @staticmethod
