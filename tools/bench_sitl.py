@@ -1,0 +1,116 @@
+#!/usr/bin/env python3
+"""Benchmark ``mavpilot sitl``: lockstep speed with a ground station, and command latency.
+
+1. For each vehicle, start SITL flat out (``--speedup 0``, lockstep) with a
+   pymavlink ground station attached that reads every message, and measure
+   simulated seconds per wall second from the vehicle's ``time_boot_ms``
+   over ``--seconds`` of wall time. Median of ``--runs`` runs; the target
+   is 100x for the helicopter at its full 50 Hz control rate.
+2. At 1x, send ``--commands`` COMMAND_LONGs (REQUEST_MESSAGE for
+   AUTOPILOT_VERSION, which every autopilot answers) and print the
+   command-to-ACK latency percentiles in wall milliseconds.
+
+    python tools/bench_sitl.py [--runs 3] [--seconds 10] [--commands 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from mavpilot.sitl_harness import start_sitl  # noqa: E402
+
+MAV = mavutil.mavlink
+
+
+def _connect(s):
+    m = mavutil.mavlink_connection(s.url(), source_system=246, source_component=190)
+    if m.wait_heartbeat(timeout=60) is None:
+        raise RuntimeError(f"no heartbeat from SITL:\n{s.log()}")
+    return m
+
+
+def speed_run(vehicle: str, seconds: float, log_dir: Path) -> float:
+    """Simulated s per wall s, with a ground station reading everything and heartbeating."""
+    s = start_sitl(vehicle, log_dir, speedup=0)
+    try:
+        m = _connect(s)
+        t_first = None
+        wall0 = time.monotonic()
+        next_hb = wall0
+        boot_ms = None
+        n_msgs = 0
+        while time.monotonic() - wall0 < seconds:
+            if time.monotonic() >= next_hb:  # like a real GCS: 1 Hz wall-clock heartbeat
+                m.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                next_hb += 1.0
+            msg = m.recv_match(blocking=True, timeout=0.5)
+            if msg is None:
+                continue
+            n_msgs += 1
+            if hasattr(msg, "time_boot_ms"):
+                boot_ms = msg.time_boot_ms
+                if t_first is None:
+                    t_first = (boot_ms, time.monotonic())
+        wall = time.monotonic() - t_first[1]
+        return (boot_ms - t_first[0]) / 1000.0 / wall
+    finally:
+        s.stop()
+
+
+def latency_run(vehicle: str, n: int, log_dir: Path) -> list[float]:
+    s = start_sitl(vehicle, log_dir, speedup=1)
+    lat_ms = []
+    try:
+        m = _connect(s)
+        for _ in range(n):
+            t0 = time.perf_counter()
+            m.mav.command_long_send(m.target_system, 1, MAV.MAV_CMD_REQUEST_MESSAGE, 0,
+                                    MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+            while True:
+                ack = m.recv_match(type="COMMAND_ACK", blocking=True, timeout=5)
+                if ack is None or ack.command == MAV.MAV_CMD_REQUEST_MESSAGE:
+                    break
+            if ack is not None:
+                lat_ms.append((time.perf_counter() - t0) * 1000.0)
+            time.sleep(0.05)  # distinct commands, not a burst of duplicates
+    finally:
+        s.stop()
+    return lat_ms
+
+
+def pct(values: list[float], q: float) -> float:
+    v = sorted(values)
+    return v[min(len(v) - 1, int(round(q / 100.0 * (len(v) - 1))))]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--commands", type=int, default=100)
+    p.add_argument("--vehicles", default="heli,elevon")
+    args = p.parse_args(argv)
+    log_dir = Path(tempfile.mkdtemp(prefix="bench_sitl_"))
+    print("lockstep speed with a ground station attached (simulated s per wall s)")
+    for vehicle in args.vehicles.split(","):
+        ratios = [speed_run(vehicle, args.seconds, log_dir) for _ in range(args.runs)]
+        runs = ", ".join(f"{r:.1f}" for r in ratios)
+        print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}")
+    print("\ncommand-to-ACK latency at 1x (wall ms)")
+    for vehicle in args.vehicles.split(","):
+        lat = latency_run(vehicle, args.commands, log_dir)
+        print(f"  {vehicle:7s} n={len(lat):3d}  p50 {pct(lat, 50):6.2f}  p90 {pct(lat, 90):6.2f}  "
+              f"p99 {pct(lat, 99):6.2f}  max {max(lat):6.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
