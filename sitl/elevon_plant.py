@@ -20,8 +20,10 @@ so it can be re-discretised exactly at any step size. Kinematics on top:
 * airspeed = V_trim + (19) response + a gust term: a change of the wind
   along the course changes airspeed at once (inertia) and decays with
   (19)'s time constant (speed stability).
-* height = start height + (30) response + integral of ``V sin(dtheta)``
-  (flight path follows pitch) + vertical wind.
+* height = start height + (30) response + the pitch contribution + vertical
+  wind. Pitch contribution (``pitch_altitude``): ``"energy"`` (default) the
+  kinetic energy (19) takes out of the airspeed, ``-(V/g) dv_19`` (bounded:
+  0.71 m per degree held); ``"path"`` the integral of ``k V sin(dtheta)``.
 * ground velocity = V along (course, flight-path angle) + wind; body rates
   from the Euler-angle rates; specific force from the change of ground
   velocity, so a coordinated turn reads ~0 laterally.
@@ -134,15 +136,23 @@ class ElevonPlant:
         Start heading (rad from north).
     pos_ne_m : (float, float)
         Start north/east about home (m).
+    pitch_altitude : {"energy", "path"}, optional
+        How pitch moves the height (the identified models leave it open).
+        ``"energy"``: the height gained is the kinetic energy (19) takes
+        out of the airspeed, ``dh = -(V/g) dv_19`` (constant throttle adds
+        no energy, so a held pitch gives a bounded zoom, not a climb).
+        ``"path"``: the flight path follows pitch, ``h' = k V sin(dtheta)``
+        with ``k = pitch_climb_gain`` (a held pitch climbs for ever).
+        Default: ``[plant].pitch_altitude`` of the vehicle file, else "energy".
     pitch_climb_gain : float
-        Flight-path change per pitch change (1: the path follows pitch).
+        ``k`` of the ``"path"`` model (1: the path follows pitch).
     substeps : int
         Each :meth:`step` is split into this many ZOH steps.
     """
 
     def __init__(self, vehicle: VehicleConfig, *, airborne: bool = True, alt_m: float | None = None,
-                 yaw_rad: float = 0.0, pos_ne_m=(0.0, 0.0), pitch_climb_gain: float = 1.0,
-                 substeps: int = 1) -> None:
+                 yaw_rad: float = 0.0, pos_ne_m=(0.0, 0.0), pitch_altitude: str | None = None,
+                 pitch_climb_gain: float = 1.0, substeps: int = 1) -> None:
         if vehicle.kind != "fixed_wing":
             raise ValueError(f"ElevonPlant needs a fixed_wing vehicle, {vehicle.name!r} is {vehicle.kind}")
         if not airborne:
@@ -178,6 +188,10 @@ class ElevonPlant:
         (p19,) = np.roots(vehicle.tf("v_theta").den)
         self.tau_speed_s = -T / math.log(float(p19.real))
         self.pitch_climb_gain = float(pitch_climb_gain)
+        mode = pitch_altitude or str(vehicle.get("plant", "pitch_altitude", default="energy"))
+        if mode not in ("energy", "path"):
+            raise ValueError(f"pitch_altitude must be 'energy' or 'path', got {mode!r}")
+        self.pitch_altitude = mode
         if int(substeps) < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         self.substeps = int(substeps)
@@ -280,8 +294,12 @@ class ElevonPlant:
             return
         phim = 0.5 * (phi0 + phi)
         self._chi += G_M_S2 * math.tan(phim) / V * h
-        climb_air = y[9] + self.pitch_climb_gain * V * math.sin(theta)
-        self._h_extra += self.pitch_climb_gain * V * math.sin(theta) * h - self._wind[2] * h
+        if self.pitch_altitude == "energy":
+            climb_pitch = -V / G_M_S2 * y[6]   # kinetic energy (19) removes goes into height
+        else:
+            climb_pitch = self.pitch_climb_gain * V * math.sin(theta)
+        climb_air = y[9] + climb_pitch
+        self._h_extra += climb_pitch * h - self._wind[2] * h
         sg = max(-1.0, min(1.0, climb_air / V))
         cg = math.sqrt(1.0 - sg * sg)
         wn, we, wd = self._wind

@@ -59,12 +59,11 @@ def test_inner_loops_settle_on_identified_models(gain_set):
         cl = close_unity(control.tf(c.num, c.den, 1 / 30) * plant)
         # THEN each inner loop is stable and a unit step settles
         assert np.all(np.abs(control.poles(cl)) < 1.0), loop
-        # the field C_theta leaves a slow pair at |z| = 0.9992 (tau ~ 42 s) on (15)
         y = control.step_response(cl, T=np.arange(0, 250, 1 / 30)).outputs.squeeze()
         assert abs(y[-1] - 1.0) < 0.02, (loop, y[-1])
 
 
-@pytest.mark.parametrize("gain_set", ["designed"])  # field set: unstable on these models, see docs
+@pytest.mark.parametrize("gain_set", ["designed", "field"])
 def test_airspeed_step_settles_to_type0_value(gain_set):
     law, _, sim = make(gain_set)
     log = fly(law, sim, 90, hold(airspeed=22.0))
@@ -200,3 +199,44 @@ def test_bad_inputs():
         law.update(50_000, sim.state(), hold()(0, sim), ATT, ARMED)
     with pytest.raises(ValueError, match="gain_set"):
         type(law)(VEH, ParamStore(type(law).param_defs(VEH)), gain_set="tuned")
+
+
+def test_regrid_pid_keeps_the_pid_terms_and_field_set_runs_the_5hz_pid():
+    from mavpilot.laws.elevon_loops import regrid_pid
+    # GIVEN the printed field C_theta, read on the 5 Hz grid
+    num5 = -0.9281 * np.polymul([1, -0.9813], [1, -0.07914])
+    num30, den30 = regrid_pid(num5, [1, -1, 0], 0.2, 1 / 30)
+    # THEN back to 5 Hz is the printed form, and the 30 Hz zeros are the PID's
+    back, _ = regrid_pid(num30, den30, 1 / 30, 0.2)
+    assert back == pytest.approx(num5, rel=1e-9)
+    assert sorted(np.roots(num30).real) == pytest.approx([0.34022, 0.99683], abs=1e-4)
+    law, params, _ = make("field")
+    assert params["ELF_PIT_K"] == -0.9281 and params["ELF_PIT_Z1"] == 0.9813   # Table II defaults
+    assert law.controller("pitch").num == pytest.approx(num30 / den30[0], rel=1e-9)
+    with pytest.raises(ValueError, match="not a PI"):
+        regrid_pid([1.0], [1, -0.5], 0.2, 1 / 30)
+
+
+def _lifted_airspeed_radius(c_theta_30, c_v_5):
+    """Largest |z| of the 5 Hz monodromy: 30 Hz C_theta on (15), held 5 Hz C_v on (19)."""
+    import control
+    th = resample_zoh(VEH.tf("q_dA").as_control() * VEH.tf("theta_q").as_control(), 1 / 30)
+    loop = control.feedback(c_theta_30 * th, 1)                     # theta_d -> theta, 30 Hz
+    inner = control.ss(loop * resample_zoh(VEH.tf("v_theta").as_control(), 1 / 30))
+    a, b, c = (np.asarray(m, float) for m in (inner.A, inner.B, inner.C))
+    a6 = np.linalg.matrix_power(a, 6)
+    b6 = sum(np.linalg.matrix_power(a, k) @ b for k in range(6))
+    cv = control.ss(c_v_5)
+    ak, bk, ck, dk = (np.asarray(m, float) for m in (cv.A, cv.B, cv.C, cv.D))
+    m = np.block([[a6 - b6 @ dk @ c, b6 @ ck], [-bk @ c, ak]])
+    return float(np.max(np.abs(np.linalg.eigvals(m))))
+
+
+def test_field_airspeed_loop_stable_only_with_the_5hz_reading_of_c_theta():
+    import control
+    law, _, _ = make("field")
+    c_v = VEH.controller("airspeed", "field").as_control()
+    as_run = control.tf(law.controller("pitch").num, law.controller("pitch").den, 1 / 30)
+    printed_at_30 = VEH.controller("pitch", "field").as_control()
+    assert _lifted_airspeed_radius(as_run, c_v) == pytest.approx(0.9806, abs=2e-3)
+    assert _lifted_airspeed_radius(printed_at_30, c_v) == pytest.approx(1.0114, abs=2e-3)

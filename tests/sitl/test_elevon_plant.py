@@ -1,4 +1,5 @@
-"""ElevonPlant: identified poles and DC gains kept, (15) reproduced, turns, gusts, touchdown."""
+"""ElevonPlant: identified poles and DC gains kept, (15) reproduced, turns, gusts, touchdown;
+the real in-process waypoints flight (sitl.fly) with both Table II sets."""
 
 import math
 
@@ -8,6 +9,7 @@ import pytest
 
 from mavpilot.models.vehicle_file import load_vehicle
 from sitl.elevon_plant import ElevonPlant
+from sitl.fly import fly as sitl_fly
 from sitl.truth import quat_multiply_rate, quat_to_euler
 
 WING = load_vehicle("elevon")
@@ -169,3 +171,61 @@ def test_bad_inputs_raise():
         p.step([0, 0, 0.5], True, 0.0)
     with pytest.raises(ValueError, match="airborne"):
         ElevonPlant(WING, airborne=False)
+
+
+@pytest.mark.parametrize("model", ["energy", "path"])
+def test_held_pitch_zooms_with_energy_model_but_climbs_for_ever_with_path(model):
+    # GIVEN constant trim throttle and a small held nose-up elevon
+    p = ElevonPlant(WING, alt_m=100.0, pitch_altitude=model)
+    for _ in range(int(120 / 0.05)):
+        p.step([-0.004, -0.004, TRIM_THR], True, 0.05)
+    theta, dv = p.outputs["theta_deg"], p.outputs["dv_m_s"]
+    gain = p.altitude_m - 100.0
+    if model == "energy":
+        # THEN the height gained is the kinetic energy (19) took out: -(V/g) dv
+        assert gain == pytest.approx(-20.7 / G * dv, rel=0.03)
+        assert 0.3 < gain / theta < 0.8            # ~0.71 m per degree held
+    else:
+        assert gain > 10.0 * abs(-20.7 / G * dv)   # V sin(theta) integrated: keeps climbing
+    with pytest.raises(ValueError, match="pitch_altitude"):
+        ElevonPlant(WING, pitch_altitude="lift")
+
+
+# -- the real in-process flight (sitl.fly) of the waypoints mission, both Table II sets --
+
+
+def _series(r):
+    rec, n = r.recorder, r.recorder.n
+    return (rec.t_s[:n], -rec.pos_true[:n, 2], rec.airspeed_true[:n],
+            np.degrees(rec.euler_true[:n, :2]), rec.controls[:n])
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_field_set_flies_the_turns_without_the_pitch_airspeed_limit_cycle(seed):
+    # GIVEN engage at 60 m, climb to 120 m, the first three legs (two turns), noise on
+    r = sitl_fly("elevon", "field", "waypoints", duration_s=200.0, seed=seed)
+    t, alt, v, att, u = _series(r)
+    after = t > 30.0
+    assert not r.crashed
+    assert {1, 2, 3} <= set(r.reached)                          # turns flown
+    assert np.abs(att[after, 0]).max() > 8.0                    # really banked
+    # THEN airspeed held at 20.7 m/s, pitch near 0, elevons off their stops
+    assert np.abs(v[after] - 20.7).max() < 1.0
+    assert abs(np.mean(v[after]) - 20.7) < 0.35
+    assert np.abs(att[after, 1]).max() < 5.0
+    assert np.abs(u[after, :2].mean(axis=1)).max() < 0.4       # pitch channel dA (limit cycle: 1.0)
+    assert np.abs(u[:, :2]).max() < 0.999                       # never on the stops
+    # and the climb is steady: no sag below engage, no overshoot (C_a field: tau ~170 s on (30))
+    assert alt[after].min() > 59.0 and alt.max() < 127.5
+    assert alt[-1] > alt[np.searchsorted(t, 100.0)] > alt[np.searchsorted(t, 40.0)] + 5.0
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_designed_set_stable_and_holds_120m_after_the_climb(seed):
+    r = sitl_fly("elevon", "designed", "waypoints", duration_s=240.0, seed=seed)
+    t, alt, v, att, u = _series(r)
+    assert not r.crashed and {1, 2, 3, 4} <= set(r.reached)
+    held = t > 150.0
+    assert np.abs(alt[held] - 120.0).max() < 7.5
+    assert np.abs(v[t > 30.0] - 20.7).max() < 5.5              # weak C_v: estimator pitch error shows
+    assert np.abs(u[:, :2]).max() < 0.999

@@ -17,7 +17,10 @@ commands out (:mod:`mavpilot.control.mixer`). Every controller is a
 file's ``[controllers.<loop>].<gain_set>`` factors; its gain and each
 first-order numerator zero are parameters ``EL<S>_<LOOP>_K`` / ``_Z<i>``
 (S = D designed, F field; LOOP = PIT SPD ROL HDG ALT), poles stay as the
-file gives them. Changing one rebuilds that loop bumplessly.
+file gives them. Changing one rebuilds that loop bumplessly. A z-form
+printed on another sample grid (``[printed_grid_hz]``: the field C_theta is
+a 5 Hz form, docs/elevon-design.md) runs as the same PID at the loop rate
+(:func:`regrid_pid`).
 
 Signs. C_theta < 0 with theta/dA < 0 (10), C_v < 0 with v/theta < 0 (19),
 C_phi > 0 with phi/dD > 0 (12), C_a > 0 with alt/throttle > 0 (30): each
@@ -70,6 +73,30 @@ def loop_param_names(gain_set: str, loop: str, vehicle: VehicleConfig) -> tuple[
     prefix = f"EL{GAIN_SETS[gain_set]}_{LOOP_TAGS[loop]}"
     table = vehicle.section("controllers", loop, gain_set)
     return f"{prefix}_K", [f"{prefix}_Z{j + 1}" for j in range(len(_zero_factors(table["num"])))]
+
+
+def regrid_pid(num, den, dt_from_s: float, dt_to_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The same parallel PID on another sample grid.
+
+    ``num/den`` (descending z, den ``z (z - 1)`` for a PID or ``z - 1`` for
+    a PI) is read as ``Kp + Ki T z/(z - 1) + (Kd/T) (z - 1)/z`` at
+    ``T = dt_from_s``; the returned (num, den) is that PID at ``dt_to_s``
+    (gains per second are rate independent, as an autopilot's PID is).
+    """
+    num, den = np.atleast_1d(np.asarray(num, float)), np.atleast_1d(np.asarray(den, float))
+    num, den = num / den[0], den / den[0]
+    if den.size == 3 and np.allclose(den, [1.0, -1.0, 0.0]):
+        a, b, c = np.concatenate([np.zeros(3 - num.size), num])
+    elif den.size == 2 and np.allclose(den, [1.0, -1.0]):
+        (a, b), c = np.concatenate([np.zeros(2 - num.size), num]), 0.0
+    else:
+        raise ValueError(f"regrid_pid: denominator {den.tolist()} is not a PI (z - 1) or PID z (z - 1)")
+    kd_t = c                      # Kd / T
+    kp = -b - 2.0 * kd_t
+    ki = (a - kp - kd_t) / dt_from_s
+    kd = kd_t * dt_from_s
+    t = dt_to_s
+    return np.array([kp + ki * t + kd / t, -(kp + 2.0 * kd / t), kd / t]), np.array([1.0, -1.0, 0.0])
 
 
 def _wrap180(x_deg: float) -> float:
@@ -157,7 +184,13 @@ class ElevonLoops(Law):
         den = np.array([1.0])
         for f in table["den"]:
             den = np.polymul(den, np.asarray(f, float))
-        return self.params[k_name] * num, den
+        num = self.params[k_name] * num
+        grid_hz = float(self.vehicle.get("printed_grid_hz", f"{self.gain_set}_{loop}",
+                                         default=self._rates[loop]))
+        if abs(grid_hz - self._rates[loop]) > 1e-9:
+            # Printed on another sample grid (docs/elevon-design.md): run the same PID here.
+            num, den = regrid_pid(num, den, 1.0 / grid_hz, 1.0 / self._rates[loop])
+        return num, den
 
     def _build(self, loop: str, bumpless: bool) -> None:
         num, den = self._tf_from_params(loop)
