@@ -157,9 +157,13 @@ def _scenario_metrics(s: Scenario, rec: FlightRecorder, reached: list[int], ap: 
             out["alt_err_max_m"] = float(np.max(np.abs(alt[ok] - alt_sp[ok])))
         out["alt_min_m"] = float(np.min(alt))
         out["airspeed_mean_m_s"] = float(np.nanmean(rec.airspeed_true[idx]))
-        n_wp = sum(1 for it in ap.mission.items if it.is_nav) - (1 if ap.mission.first_flown_seq() else 0)
-        out["waypoints_total"] = float(n_wp)
-        out["waypoints_reached"] = float(len(set(reached)))
+        first = ap.mission.first_flown_seq()
+        nav_seqs = {it.seq for it in ap.mission.items if it.is_nav and it.seq >= first}
+        out["waypoints_total"] = float(len(nav_seqs))
+        out["waypoints_reached"] = float(len(nav_seqs & set(reached)))
+        alt_all, sp_all = -rec.pos_true[: rec.n, 2], -rec.pos_sp[: rec.n, 2]
+        inside = np.flatnonzero(np.isfinite(sp_all) & (np.abs(alt_all - sp_all) <= 7.5))
+        out["alt_capture_7p5m_s"] = float(rec.t_s[inside[0]]) if inside.size else math.nan
     if s.sensors.get("gps_outages_s"):
         t0, t1 = s.sensors["gps_outages_s"][0]
         w = rec.window(t0, min(t1, t0 + 30.0))

@@ -40,13 +40,17 @@ def _copter_hover_start(alt_m: float = 10.0, **extra) -> dict[str, Any]:
     return {"airborne": True, "alt_m": alt_m, **extra}
 
 
-def _wing_waypoint_mission() -> tuple[dict[str, Any], ...]:
-    """Climb to 120 m and fly a path with right and left turns (metres N/E of home)."""
+def _wing_waypoint_mission(laps: int = 3) -> tuple[dict[str, Any], ...]:
+    """The field mission's shape: climb to 120 m, then a 4.7 km circuit with right and left
+    turns (metres N/E of home), flown ``laps`` times by a DO_JUMP: about 12 minutes, as in
+    the paper's 3600-sample log."""
     legs = [(600, 0), (600, 700), (1300, 700), (1300, -200), (300, -600), (0, 0)]
     items = [dict(command=ms.NAV_WAYPOINT, frame=ms.FRAME_GLOBAL, north_m=0, east_m=0, alt_m=0)]
     for n, e in legs:
         items.append(dict(command=ms.NAV_WAYPOINT, frame=ms.FRAME_GLOBAL_RELATIVE_ALT_INT,
                           north_m=n, east_m=e, alt_m=120.0, param2=40.0))
+    if laps > 1:
+        items.append(dict(command=ms.DO_JUMP, frame=ms.FRAME_MISSION, param1=1, param2=laps - 1))
     return tuple(items)
 
 
@@ -89,12 +93,14 @@ _add(Scenario(
     measure_from_s=10.0,
 ))
 _add(Scenario(
-    "waypoints", "fixed_wing", 480.0,
-    "The field mission: engaged at 60 m, climb to 120 m, waypoints with right and left turns.",
+    "waypoints", "fixed_wing", 720.0,
+    "The field mission: engaged at 60 m, climb to 120 m, three laps of waypoints with right and "
+    "left turns (12 min); held altitude scored over the last 5 min (the field altitude loop's "
+    "time constant is ~170 s, so the climb takes ~6 min).",
     start={"airborne": True, "alt_m": 60.0},
     mission=_wing_waypoint_mission(),
     script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_AUTO})),
-    measure_from_s=60.0,
+    measure_from_s=420.0,
 ))
 _add(Scenario(
     "turbulence", "fixed_wing", 240.0,
@@ -115,7 +121,7 @@ _add(Scenario(
     "gps-loss", "fixed_wing", 240.0,
     "Waypoint flight; GPS lost from t = 60 s for 60 s: heading and baro altitude hold.",
     start={"airborne": True, "alt_m": 120.0},
-    mission=_wing_waypoint_mission(),
+    mission=_wing_waypoint_mission(laps=1),
     sensors={"gps_outages_s": ((60.0, 120.0),)},
     script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_AUTO})),
     measure_from_s=60.0,
@@ -136,11 +142,15 @@ def mission_items(s: Scenario, home) -> list[ms.MissionItem]:
 
     items = []
     for i, d in enumerate(s.mission):
-        lat, lon, _ = ned_to_lla((d["north_m"], d["east_m"], 0.0), home)
-        alt = home.alt_m if d["frame"] == ms.FRAME_GLOBAL else d["alt_m"]
+        if "north_m" in d:
+            lat, lon, _ = ned_to_lla((d["north_m"], d["east_m"], 0.0), home)
+            alt = home.alt_m if d["frame"] == ms.FRAME_GLOBAL else d["alt_m"]
+        else:  # DO_ items carry no position
+            lat = lon = alt = 0.0
         items.append(ms.MissionItem(
             seq=i, frame=d["frame"], command=d["command"], param1=d.get("param1", 0.0),
             param2=d.get("param2", 0.0), param3=d.get("param3", 0.0),
             param4=d.get("param4", 0.0),
-            x=int(round(lat * 1e7)), y=int(round(lon * 1e7)), z=float(alt)))
+            x=int(round(lat * 1e7)) if "north_m" in d else 0,
+            y=int(round(lon * 1e7)) if "north_m" in d else 0, z=float(alt)))
     return items

@@ -227,3 +227,20 @@ def test_wing_loiter_unlimited_reports_arrival_and_circles_its_point():
     assert a.seqs() == [1] and a.out.mission_state == st.MISSION_ACTIVE
     r = math.hypot(a.sim.pos[0] - 400, a.sim.pos[1])
     assert 90.0 < r < 110.0
+
+
+def test_mission_end_holds_at_the_last_waypoint_not_where_it_completed():
+    # GIVEN a wide acceptance radius, the heli completes the last item 8 m short of it
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=10), item(ms.NAV_WAYPOINT, 40, 0, alt=15, param2=8.0)])
+    a.run(60)
+    # THEN it holds at the waypoint itself (ArduCopter behaviour), at its altitude
+    assert a.out.mission_state == st.MISSION_COMPLETE
+    np.testing.assert_allclose(a.out.trajectory.pos_ned_m, [40.0, 0.0, -15.0], atol=0.05)
+    assert math.hypot(a.sim.pos[0] - 40.0, a.sim.pos[1]) < 0.5
+
+
+def test_wing_mission_end_loiters_at_the_last_waypoint_altitude():
+    a = Auto([HOME_ITEM, item(ms.NAV_WAYPOINT, 400, 0, alt=120, param2=40.0)], kind="fixed_wing")
+    a.run(120)
+    assert a.out.mission_state == st.MISSION_COMPLETE
+    assert a.out.trajectory.pos_ned_m[2] == pytest.approx(-120.0)

@@ -157,6 +157,7 @@ class MissionExecutor:
         self._phase = 0
         self._target = np.zeros(3)
         self._prev = np.zeros(3)
+        self._last_target: np.ndarray | None = None  # target of the last completed nav item
         self._since_us = 0
         self._item_started = False
         self._emitted = False
@@ -219,6 +220,7 @@ class MissionExecutor:
         if items != self._items:
             self._items = items
             self._jumps.clear()
+            self._last_target = None
             if self.state == st.MISSION_COMPLETE:
                 self.state = st.MISSION_NOT_STARTED
         self.seq = self.mission.current_seq
@@ -257,6 +259,7 @@ class MissionExecutor:
             if item.command in (ms.NAV_LAND, ms.NAV_RETURN_TO_LAUNCH) and self.heli:
                 self._ended_landed = True
             self._prev = np.array(self._target)
+            self._last_target = self._prev
             self._advance()
             if self.seq >= n:
                 self.state = st.MISSION_COMPLETE
@@ -272,7 +275,10 @@ class MissionExecutor:
         if self._ended_landed:
             return self.lander.step(t_us, dt, state, True)
         if not self._item_started:
-            self._target = self.f.stop_point(state)
+            # Hold (wing: loiter) at the last waypoint's position and altitude, as ArduCopter
+            # does, rather than wherever the vehicle was when the last item completed.
+            last = self._last_target
+            self._target = np.array(last) if last is not None else self.f.stop_point(state)
             self._item_started = True
         return self.f.hold(t_us, dt, state, self._target), AttitudeSetpoint(t_us)
 
