@@ -141,10 +141,7 @@ def _scenario_metrics(s: Scenario, rec: FlightRecorder, reached: list[int], ap: 
     if idx.size == 0:
         return out
     if s.name == "circle" and s.kind == "helicopter":
-        sp = rec.pos_sp[idx, :2]
-        ok = np.all(np.isfinite(sp), axis=1)
-        centre = sp[ok].mean(axis=0)
-        radius = np.linalg.norm(sp[ok] - centre, axis=1).mean()
+        centre, radius = fit_circle(rec.pos_sp[idx, :2])
         dist = np.linalg.norm(rec.pos_true[idx, :2] - centre, axis=1)
         out["circle_radius_m"] = float(radius)
         out["cross_track_max_m"] = float(np.max(np.abs(dist - radius)))
@@ -171,6 +168,18 @@ def _scenario_metrics(s: Scenario, rec: FlightRecorder, reached: list[int], ap: 
         out["outage_att_max_deg"] = float(att.max()) if w.size else math.nan
         out["outage_alt_change_m"] = float(np.ptp(rec.pos_true[w, 2])) if w.size else math.nan
     return out
+
+
+def fit_circle(points_ne_m: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares (Kasa) circle through the finite rows: (centre, radius), metres.
+
+    Unlike the mean of the points it is unbiased on a partial lap.
+    """
+    p = points_ne_m[np.all(np.isfinite(points_ne_m), axis=1)]
+    A = np.column_stack([2.0 * p, np.ones(len(p))])
+    b = (p * p).sum(axis=1)
+    (cx, cy, c), *_ = np.linalg.lstsq(A, b, rcond=None)
+    return np.array([cx, cy]), float(np.sqrt(c + cx * cx + cy * cy))
 
 
 # -- CLI ---------------------------------------------------------------------
