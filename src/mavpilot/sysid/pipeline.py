@@ -1,0 +1,189 @@
+"""The sysid steps as functions of (log, vehicle): segments -> fit -> validate -> write.
+
+Helicopter (``kind = "helicopter"``): inputs d_lat d_lon d_col d_ped
+(normalised), outputs p q r (rad/s) and w (m/s); frequency-domain fit of
+the 11-state model's entries (:mod:`mavpilot.sysid.heli`).
+Wing (``kind = "fixed_wing"``): elevons -> dA = (dL + dR)/2, dD = dL - dR in
+degrees (``[mixing].elevon_max_deg``), outputs q p r in deg/s, as the P15035
+models are identified; MIMO ARX at the fit rate (default 5 Hz, na 3, nb 2, nk 1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavpilot.sysid import arx as arx_mod
+from mavpilot.sysid import segments as sg
+from mavpilot.sysid import validate as va
+from mavpilot.sysid.logread import read_log
+
+HELI_OUT = ("p", "q", "r", "w")
+WING_OUT = ("q", "p", "r")
+WING_MODELS = (("q_dA", 0, 0), ("p_dD", 1, 1), ("r_dD", 2, 1))  # (name, output, input)
+
+
+def load(log, vehicle, rate_hz: float = 50.0, use_truth: bool = False):
+    lo, hi = vehicle.actuator_limits()
+    return read_log(log, rate_hz, vehicle.section("actuators")["names"], lo, hi, use_truth=use_truth)
+
+
+def wing_transform(vehicle):
+    emax = float(vehicle.section("mixing")["elevon_max_deg"])
+
+    def tf(u):
+        dl, dr = u[:, 0] * emax, u[:, 1] * emax
+        return np.column_stack([(dl + dr) / 2.0, dl - dr]), ["dA_deg", "dD_deg"]
+
+    return tf
+
+
+def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: float = 10.0):
+    """Preprocessed segments of ``kinds`` (list of SegmentData) for the vehicle's channels."""
+    segs = []
+    for s in sg.find_segments(data):
+        # one record per excitation: a mixed input (both elevons) shows on two channels at once
+        if s.kind in kinds and not any(min(s.i1, o.i1) - max(s.i0, o.i0) > 0.5 * (s.i1 - s.i0) for o in segs):
+            segs.append(s)
+    if not segs:
+        raise sg.NoExcitationError(f"{data.path}: no {' or '.join(kinds)} segment found")
+    if vehicle.kind == "helicopter":
+        return [sg.prepare(data, s, range(4), HELI_OUT, pre_s, cutoff_hz) for s in segs]
+    out = []
+    for s in segs:
+        d = sg.prepare(data, s, [0, 1], WING_OUT, pre_s, cutoff_hz, input_transform=wing_transform(vehicle))
+        d.y = np.degrees(d.y)
+        out.append(d)
+    return out
+
+
+def fit_heli(sets, vehicle, f_lo_hz=0.2, f_hi_hz=2.0, axes=None):
+    from mavpilot.laws import heli_common as hc
+    from mavpilot.sysid import heli as sh
+
+    A, B, si, ii = hc.model(vehicle)
+    swept = {s.segment.channel_name for s in sets}
+    if axes is None:
+        axes = [ax for ax in ("roll", "pitch", "yaw", "heave") if sh.AXES[ax][0] in swept]
+    if not axes:
+        raise sg.NoExcitationError(f"no sweep on a helicopter channel (found {sorted(swept)})")
+    rate = sets[0].rate_hz
+    data = [(s.u, s.y) for s in sets]
+    if swept >= set(hc.INPUTS):
+        res = sh.fit_full(data, rate, A, B, si, ii, axes=tuple(axes), f_lo_hz=f_lo_hz, f_hi_hz=f_hi_hz)
+        return res.A, res.B, res.as_dict()
+    # not every input excited: one SISO fit per swept axis on its own segment
+    fits, report = [], {}
+    for s in sets:
+        ax = sh.INPUT_AXIS.get(s.segment.channel_name)
+        if ax not in axes:
+            continue
+        k_in, k_out = hc.INPUTS.index(sh.AXES[ax][0]), HELI_OUT.index(sh.AXES[ax][1])
+        f = sh.fit_axis(ax, s.u[:, k_in], s.y[:, k_out], rate, A, B, si, ii, f_lo_hz, f_hi_hz)
+        fits.append(f)
+        report[ax] = f.as_dict()
+    A2, B2, changed = sh.apply(fits, A, B, si, ii)
+    return A2, B2, {"axes": report, "changed": changed}
+
+
+def fit_wing(sets, na=3, nb=2, nk=1, fit_rate_hz=5.0, resample="pick"):
+    data = [arx_mod.resample(s.u, s.y, s.rate_hz, fit_rate_hz, resample) for s in sets]
+    m = arx_mod.fit_arx(data, na, nb, nk, 1.0 / fit_rate_hz, sets[0].input_names, list(WING_OUT))
+    models, report = {}, {}
+    for name, i, j in WING_MODELS:
+        num, den = m.num_den(i, j)
+        models[name] = (num, den, m.dt_s)
+        report[name] = {"num": num.tolist(), "den": den.tolist(),
+                        "poles": [str(np.round(p, 4)) for p in m.poles(i)], "dc_gain": m.dc_gain(i, j),
+                        "sigma": float(m.sigma[i])}
+    return m, models, report
+
+
+def heli_sim(vehicle, d):
+    """Simulated p q r w of the vehicle's model on segment ``d``.
+
+    Run per axis block (roll/pitch with flapping, yaw with the gyro state,
+    heave), each driven by the inputs and by the *measured* p q r w of the
+    other blocks through the model's coupling terms: the blocks are stable to
+    run free, unlike the whole hover model with its unstable phugoid-like
+    oscillation; the translational u, v are not in the segment and dropped.
+    """
+    from mavpilot.laws import heli_common as hc
+
+    A, B, si, ii = hc.model(vehicle)
+    dt = 1.0 / d.rate_hz
+    out = np.zeros_like(d.y)
+    blocks = ((("phi", "theta", "p", "q", "a_s", "b_s"), ("p", "q")), (("r", "r_fb"), ("r",)), (("w",), ("w",)))
+    for states, outs in blocks:
+        idx = [si[n] for n in states]
+        ext = [k for k, n in enumerate(HELI_OUT) if n not in states]
+        C = np.zeros((len(outs), len(idx)))
+        for r, o in enumerate(outs):
+            C[r, states.index(o)] = 1.0
+        Bx = np.hstack([B[idx], A[np.ix_(idx, [si[HELI_OUT[k]] for k in ext])]])
+        y = va.simulate_ss(A[np.ix_(idx, idx)], Bx, C, np.hstack([d.u, d.y[:, ext]]), dt)
+        for r, o in enumerate(outs):
+            out[:, HELI_OUT.index(o)] = y[:, r]
+    return out
+
+
+def wing_sim(vehicle, d, fit_rate_hz: float):
+    """Free-run and one-step-ahead q p r of the vehicle's (7)-(9) at their rate, on segment ``d``."""
+    tf0 = vehicle.tf("q_dA")
+    u, y = arx_mod.resample(d.u, d.y, d.rate_hz, 1.0 / tf0.dt_s)
+    ysim, yone = np.zeros_like(y), np.zeros_like(y)
+    for name, i, j in WING_MODELS:
+        tf = vehicle.tf(name)
+        ysim[:, i] = va.simulate_tf(tf.num, tf.den, u[:, j])
+        num = np.concatenate([np.zeros(len(tf.den) - len(tf.num)), tf.num]) / tf.den[0]
+        den = tf.den / tf.den[0]
+        n = len(den)
+        for k in range(y.shape[0]):  # one step: past measured outputs, past and present inputs
+            acc = sum(num[l] * u[k - l, j] for l in range(n) if k - l >= 0)
+            acc -= sum(den[l] * y[k - l, i] for l in range(1, n) if k - l >= 0)
+            yone[k, i] = acc
+    return u, y, ysim, yone, tf0.dt_s
+
+
+def validate(data, vehicle, plots_dir=None) -> list[dict]:
+    """Fit % and one-step error of ``vehicle`` on every doublet in ``data``."""
+    sets = prepared(data, vehicle, kinds=("doublet",))
+    results = []
+    for k, d in enumerate(sets):
+        if vehicle.kind == "helicopter":
+            ysim = heli_sim(vehicle, d)
+            y, u, t, yone = d.y, d.u, d.t_s, None
+            names = list(HELI_OUT)
+        else:
+            u, y, ysim, yone, dt = wing_sim(vehicle, d, 5.0)
+            t = d.t_s[0] + dt * np.arange(y.shape[0])
+            names = list(WING_OUT)
+        rep = {"segment": d.segment.as_dict(), "outputs": va.report(names, y, ysim, yone)}
+        # the output the excited channel drives (others respond weakly; their fit % means little)
+        primary = {"d_lat": "p", "d_lon": "q", "d_ped": "r", "d_col": "w",
+                   "elevon_left": "q", "elevon_right": "q"}.get(d.segment.channel_name)
+        if primary in rep["outputs"]:
+            rep["primary_output"] = primary
+        if plots_dir is not None:
+            p = va.plot(f"{plots_dir}/validate_{k}_{d.segment.channel_name}.png", t, u, y, ysim,
+                        d.input_names, names, f"doublet on {d.segment.channel_name}: measured (solid) "
+                        f"vs {vehicle.name} (dashed)")
+            rep["plot"] = str(p)
+        results.append(rep)
+    return results
+
+
+def finite(x):
+    """JSON-safe copy (NaN/inf -> None, numpy -> python)."""
+    if isinstance(x, dict):
+        return {str(k): finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [finite(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return finite(x.tolist())
+    return x
