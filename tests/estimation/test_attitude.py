@@ -105,6 +105,38 @@ def test_accel_correction_fades_when_not_one_g():
     assert filt.acc_weight == pytest.approx(1.0 - 0.1 / 0.25)
 
 
+def test_acc_scale_zero_turns_the_gravity_reference_off():
+    filt = AttitudeFilter(ki=0.0)  # proportional only: the decay is exactly exp(-kp * scale * t)
+    filt.initialised = True
+    filt.q = euler_to_quat(math.radians(5.0), 0.0, 0.0)  # wrong: the accel says level
+    for _ in range(100):
+        filt.update(0.0, 0.0, 0.0, 0.0, 0.0, -G, 0.2, 0.0, 0.5, 0.02, use_mag=False, acc_scale=0.0)
+    assert math.degrees(filt.euler()[0]) == pytest.approx(5.0, abs=1e-9) and filt.acc_weight == 0.0
+    for _ in range(100):  # half scale: half the rate of convergence
+        filt.update(0.0, 0.0, 0.0, 0.0, 0.0, -G, 0.2, 0.0, 0.5, 0.02, use_mag=False, acc_scale=0.5)
+    assert math.degrees(filt.euler()[0]) == pytest.approx(5.0 * math.exp(-0.5 * 2.0), rel=0.05)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 70.0, -150.0])
+def test_correct_tilt_ned_removes_a_ned_error_and_moves_the_bias(yaw_deg, sim_tools):
+    truth = np.radians([8.0, -4.0, yaw_deg])
+    err = np.array([0.01, -0.02, 0.0])  # estimate = (I + [err]x) truth, NED
+    ex = np.array([[0.0, -err[2], err[1]], [err[2], 0.0, -err[0]], [-err[1], err[0], 0.0]])
+    r_est = (np.eye(3) + ex) @ sim_tools.dcm(truth)
+    filt = AttitudeFilter(bias_max_rad_s=1.0)
+    u, _, vt = np.linalg.svd(r_est)  # nearest rotation, then its quaternion via Euler angles
+    r_est = u @ vt
+    filt.q = euler_to_quat(math.atan2(r_est[2, 1], r_est[2, 2]), -math.asin(r_est[2, 0]),
+                           math.atan2(r_est[1, 0], r_est[0, 0]))
+    filt.correct_tilt_ned(err[0], err[1], 0.003, -0.001)
+    r = np.array(filt.dcm()).reshape(3, 3)
+    np.testing.assert_allclose(r, sim_tools.dcm(truth), atol=3e-4)  # second-order residue only
+    # bias moves by R^T (rate_n, rate_e, 0): in NED that is exactly the given rate
+    np.testing.assert_allclose(r_est @ np.array(filt.bias), [0.003, -0.001, 0.0], atol=1e-5)
+    with pytest.raises(ValueError, match="non-finite"):
+        filt.correct_tilt_ned(math.nan, 0.0)
+
+
 def test_static_level_converges_and_estimates_gyro_bias(sim_tools):
     sim = sim_tools.SensorSim(sim_tools.static_level, seed=11)
     est = sim_tools.make_estimator()
@@ -118,18 +150,22 @@ def test_static_level_converges_and_estimates_gyro_bias(sim_tools):
 
 
 @pytest.mark.parametrize(
-    "traj_name, args, bound_deg",
+    "traj_name, args, aid, bound_deg",
     [
-        ("roll_rate", (60.0,), 2.0),  # continuous roll through inverted at 60 deg/s
-        ("yaw_rate", (30.0, 10.0), 1.5),  # banked pirouette at 30 deg/s
+        ("roll_rate", (60.0,), 0.0, (2.0, 2.0, 2.0)),  # continuous roll through inverted at 60 deg/s
+        # GPS-aided: tilt better, but the yaw error times the roll rate is a tilt rate the
+        # filter takes for gyro bias, so yaw settles ~2.7 deg off (a known limit, see docs)
+        ("roll_rate", (60.0,), 1.0, (0.6, 0.6, 3.0)),
+        ("yaw_rate", (30.0, 10.0), 0.0, (1.5, 1.5, 1.5)),  # banked pirouette at 30 deg/s
+        ("yaw_rate", (30.0, 10.0), 1.0, (1.5, 1.5, 1.5)),
     ],
 )
-def test_constant_rate_rotation_is_tracked(traj_name, args, bound_deg, sim_tools):
+def test_constant_rate_rotation_is_tracked(traj_name, args, aid, bound_deg, sim_tools):
     sim = sim_tools.SensorSim(getattr(sim_tools, traj_name)(*args), seed=5)
-    est = sim_tools.make_estimator()
+    est = sim_tools.make_estimator(EST_TILT_AID=aid)
     log = sim.run(est, 40.0).arrays()
     err = _err_deg(log, 5.0)
-    assert err.max() < bound_deg, err
+    assert (err < np.array(bound_deg)).all(), err
 
 
 def test_roll_to_20_deg_and_back(sim_tools):
@@ -147,6 +183,35 @@ def _turn(sim_tools, centrip):
     sim = sim_tools.SensorSim(sim_tools.circle(radius_m, 20.0, 100.0), seed=7, imu_hz=30.0, airspeed=True)
     est = sim_tools.make_estimator(EST_CENTRIP=centrip)
     return sim.run(est, 60.0).arrays()
+
+
+def _sway(amp_m=2.0, w_rad_s=1.0):
+    """Helicopter-like north-south sway: thrust along body z tilts to make the acceleration,
+    so the accelerometer reads about -|f| along body z, never the tilt."""
+
+    def traj(t):
+        a = -amp_m * w_rad_s**2 * math.sin(w_rad_s * t)
+        return (0.0, math.atan2(-a, G), 0.3), (amp_m * math.sin(w_rad_s * t), 0.0, -10.0)
+
+    return traj
+
+
+def test_gps_aided_tilt_holds_while_tilting_to_accelerate(sim_tools):
+    # GIVEN +/-2 m/s^2 of sway made by tilting +/-11.5 deg (the heli hover problem)
+    def run(aid):
+        sim = sim_tools.SensorSim(_sway(), seed=8)
+        log = sim.run(sim_tools.make_estimator(EST_TILT_AID=aid), 60.0).arrays()
+        m = log["t_s"] > 15.0
+        vel_err = np.abs(log["vel_est"] - log["vel_true"])[m].max(axis=0)
+        return _err_deg(log, 15.0), vel_err
+
+    # THEN the gravity reference is pulled towards level (and the velocity with it) ...
+    err_old, vel_old = run(0.0)
+    assert err_old[1] > 5.0 and vel_old[0] > 2.0, (err_old, vel_old)
+    # ... and the GPS-aided tilt is not
+    err_new, vel_new = run(1.0)
+    assert err_new[0] < 0.6 and err_new[1] < 0.6 and err_new[2] < 1.0, err_new
+    assert vel_new.max() < 0.2, vel_new
 
 
 def test_coordinated_turn_needs_centripetal_compensation(sim_tools):

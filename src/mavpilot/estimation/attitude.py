@@ -157,6 +157,7 @@ class AttitudeFilter:
         dt: float,
         vbx: float = 0.0, vby: float = 0.0, vbz: float = 0.0,
         use_mag: bool = True,
+        acc_scale: float = 1.0,
     ) -> None:
         """One filter step.
 
@@ -175,6 +176,13 @@ class AttitudeFilter:
             steady turn the accelerometer reads ``omega x v - g_body``, so
             ``omega x v`` is removed before taking the gravity direction.
             Zeros disable it.
+        use_mag : bool
+            False: no heading (magnetometer) correction this step.
+        acc_scale : float
+            Multiplies the gravity (tilt) error, so both its proportional
+            and its bias gain: 0 turns the gravity reference off (the
+            estimator does so while GPS-aided tilt, :meth:`correct_tilt_ned`,
+            is in use), a fraction slows it (coasting on a learnt bias).
         """
         w, x, y, z = self.q
         bx, by, bz = self.bias
@@ -200,11 +208,12 @@ class AttitudeFilter:
         az = fz - (rx * vby - ry * vbx)
         an = math.sqrt(ax * ax + ay * ay + az * az)
         wgt = 0.0
-        if an > 1e-3:
+        if acc_scale > 0.0 and an > 1e-3:
             wgt = 1.0 - abs(an - GRAVITY_M_S2) / (self.acc_tol * GRAVITY_M_S2)
             if wgt > 0.0:
                 if wgt > 1.0:
                     wgt = 1.0
+                wgt *= acc_scale
                 inv = wgt / an
                 ax *= inv
                 ay *= inv
@@ -263,6 +272,46 @@ class AttitudeFilter:
         nz = w * dz + x * dy - y * dx + z * dw
         inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
         if nw < 0.0:  # keep the scalar part positive (same rotation)
+            inv = -inv
+        self.q = (nw * inv, nx * inv, ny * inv, nz * inv)
+
+    def correct_tilt_ned(self, err_n_rad: float, err_e_rad: float,
+                         rate_n_rad_s: float = 0.0, rate_e_rad_s: float = 0.0) -> None:
+        """Remove a known tilt error and tilt-rate (gyro bias) error, given about NED north/east.
+
+        ``err`` is the small rotation of the estimate relative to the truth
+        (``R_est = (I + [err]x) R_true``), as a navigation filter finds it
+        from the acceleration it leaks (``R_est f - R_true f = err x R f``);
+        ``rate`` is how fast it grows, the gyro bias error rotated to NED.
+        The estimate is rotated by ``-err`` at once and ``R^T rate`` is
+        added to the bias estimate (bounded by ``bias_max_rad_s``).
+        """
+        en, ee = float(err_n_rad), float(err_e_rad)
+        wn, we = float(rate_n_rad_s), float(rate_e_rad_s)
+        if not math.isfinite(en + ee + wn + we):
+            raise ValueError(f"correct_tilt_ned: non-finite input ({en}, {ee}, {wn}, {we})")
+        w, x, y, z = self.q
+        if wn != 0.0 or we != 0.0:
+            # R^T (wn, we, 0) uses the first two rows of R.
+            r00 = 1.0 - 2.0 * (y * y + z * z)
+            r01 = 2.0 * (x * y - w * z)
+            r02 = 2.0 * (x * z + w * y)
+            r10 = 2.0 * (x * y + w * z)
+            r11 = 1.0 - 2.0 * (x * x + z * z)
+            r12 = 2.0 * (y * z - w * x)
+            lim = self.bias_max_rad_s
+            b = (self.bias[0] + r00 * wn + r10 * we,
+                 self.bias[1] + r01 * wn + r11 * we,
+                 self.bias[2] + r02 * wn + r12 * we)
+            self.bias = tuple(lim if v > lim else (-lim if v < -lim else v) for v in b)
+        # q <- dq(-err) * q: a rotation about NED axes multiplies on the left.
+        dx, dy = -0.5 * en, -0.5 * ee
+        nw = w - dx * x - dy * y
+        nx = x + dx * w + dy * z
+        ny = y + dy * w - dx * z
+        nz = z + dx * y - dy * x
+        inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        if nw < 0.0:
             inv = -inv
         self.q = (nw * inv, nx * inv, ny * inv, nz * inv)
 

@@ -58,7 +58,7 @@ class Estimator:
         self._params = params
         self._given_origin = origin
         self.att = AttitudeFilter()
-        self.nav = NavFilter()
+        self.nav = self._new_nav()
         self._load_params()
         params.subscribe(self._on_param, prefix="EST_")
         self.reset()
@@ -79,7 +79,10 @@ class Estimator:
         a.acc_tol = p["EST_ACC_TOL"]
         a.bias_max_rad_s = math.radians(p["EST_BIAS_MAX"])
         self._centrip = p["EST_CENTRIP"] >= 0.5
-        self.nav.set_noise(p["EST_ACC_NSE"], p["EST_ABIAS_NSE"])
+        self._tilt_aid_mode = int(round(p["EST_TILT_AID"]))
+        kp = p["EST_ATT_KP"]
+        self._lost_scale = p["EST_ATT_KP_LOST"] / kp if kp > 0.0 else 0.0
+        self.nav.set_noise(*self._nav_noise())
         self._gps_p_nse = p["EST_GPS_P_NSE"]
         self._r_vel = p["EST_GPS_V_NSE"] ** 2
         self._r_baro = p["EST_BARO_NSE"] ** 2
@@ -90,6 +93,24 @@ class Estimator:
         self._r_dr = p["EST_DR_V_NSE"] ** 2
         self._wind_tau_s = p["EST_WIND_TAU"]
 
+    def _nav_noise(self) -> tuple[float, float, float, float]:
+        """Process noise of the nav filter: acceleration, vertical bias, horizontal bias and bias rate."""
+        p = self._params
+        q_b = p["EST_ABIAS_NSE"]
+        if p["EST_TILT_AID"] < 0.5:
+            return p["EST_ACC_NSE"], q_b, q_b, 0.0
+        # The horizontal bias carries the tilt error as g * tilt, its rate the gyro bias error.
+        g = GRAVITY_M_S2
+        return p["EST_ACC_NSE"], q_b, math.hypot(q_b, g * p["EST_TILT_NSE"]), g * p["EST_GBIAS_NSE"]
+
+    def _new_nav(self) -> NavFilter:
+        p = self._params
+        if p["EST_TILT_AID"] < 0.5:
+            return NavFilter(*self._nav_noise())
+        g = GRAVITY_M_S2
+        return NavFilter(*self._nav_noise(), rate_sigma0=g * math.radians(p["EST_GBIAS_SIG"]),
+                         bias_sigma0_ne=g * math.sin(math.radians(p["EST_TILT_SIG0"])))
+
     def _on_param(self, name: str, value: float) -> None:
         self._load_params()
 
@@ -98,7 +119,7 @@ class Estimator:
         """Forget all estimates and counters. A home learnt from a fix is kept."""
         origin = getattr(self, "_origin", None) or self._given_origin
         self.att.reset()
-        self.nav = NavFilter(self._params["EST_ACC_NSE"], self._params["EST_ABIAS_NSE"])
+        self.nav = self._new_nav()
         self._origin = origin
         self._ref_alt_m = origin.alt_m if origin is not None else math.nan
         self._baro_offset_m = 0.0
@@ -106,6 +127,9 @@ class Estimator:
         self._baro_m = math.nan
         self._t_us = -1
         self._r = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        self._fd_dt = 0.0  # integral of the NED down specific force since the last tilt correction
+        self._fd_t = 0.0
+        self._tilt_aided = False  # GPS-aided tilt has corrected the attitude (the bias is learnt)
         self._have_fix = False
         self._last_fix_us = -1
         self._last_alt_us = -1
@@ -168,14 +192,18 @@ class Estimator:
                 vbx = r[0] * vn + r[3] * ve + r[6] * vd  # R^T v
                 vby = r[1] * vn + r[4] * ve + r[7] * vd
                 vbz = r[2] * vn + r[5] * ve + r[8] * vd
-        att.update(gx, gy, gz, fx, fy, fz, mx, my, mz, dt, vbx, vby, vbz, use_mag)
+        if self._nav_ok(t) and self._aiding_tilt():
+            acc_scale = 0.0
+        else:
+            acc_scale = self._lost_scale if self._tilt_aided else 1.0
+        att.update(gx, gy, gz, fx, fy, fz, mx, my, mz, dt, vbx, vby, vbz, use_mag, acc_scale)
         self._r = r = att.dcm()
-        self.nav.predict(
-            r[0] * fx + r[1] * fy + r[2] * fz,
-            r[3] * fx + r[4] * fy + r[5] * fz,
-            r[6] * fx + r[7] * fy + r[8] * fz + GRAVITY_M_S2,
-            dt,
-        )
+        f_n = r[0] * fx + r[1] * fy + r[2] * fz
+        f_e = r[3] * fx + r[4] * fy + r[5] * fz
+        f_d = r[6] * fx + r[7] * fy + r[8] * fz
+        self._fd_dt += f_d * dt
+        self._fd_t += dt
+        self.nav.predict(f_n, f_e, f_d + GRAVITY_M_S2, dt)
         self._baro_sample(sample.baro_alt_m, t)
         if self._have_fix and t - self._last_fix_us > self._tout_us:
             self._dead_reckon(t)
@@ -265,12 +293,14 @@ class Estimator:
         self._last_fix_us = t
         self._dr_active = False
 
+        vel_fused = False
         if vel_ok:
             if nav.ne_test(1, vn, ve, r_vel) <= gate and nav.d_test(1, vd, r_vel) <= gate:
                 nav.fuse_ne(1, vn, ve, r_vel)
                 nav.fuse_d(1, vd, r_vel)
                 self._g_vel.accept()
                 self._update_wind(vn, ve, t)
+                vel_fused = True
             elif self._g_vel.reject(t, self._glitch_us):
                 nav.reset_ne(1, vn, ve, r_vel)
                 nav.reset_d(1, vd, r_vel)
@@ -282,6 +312,9 @@ class Estimator:
         elif self._g_pos.reject(t, self._glitch_us):
             nav.reset_ne(0, pn, pe, r_pos)
             self._count_reset(t)
+
+        if vel_fused and self._aiding_tilt():
+            self._aid_tilt()
 
         # GPS altitude only trims the baro offset (complementary: baro short term, GPS long term).
         if math.isfinite(self._baro_m):
@@ -297,6 +330,29 @@ class Estimator:
             self._last_alt_us = t
         else:
             nav.fuse_d(0, pd, r_alt)
+
+    def _aiding_tilt(self) -> bool:
+        """GPS-aided tilt in use (given GPS): EST_TILT_AID 2, or 1 without a pitot reading."""
+        return self._tilt_aid_mode >= 2 or (self._tilt_aid_mode == 1 and not self._airspeed > 3.0)
+
+    def _aid_tilt(self) -> None:
+        """Move the horizontal acceleration bias the GPS revealed into the attitude.
+
+        A tilt error ``e`` (NED) leaks ``e x R f`` into the NED acceleration;
+        with R f mostly down (``f_d`` < 0, about -g in hover and wings-level
+        flight, more in a turn or pull-up) that is ``(e_e f_d, -e_n f_d)``
+        North/East, which the navigation filter has estimated as its bias.
+        Unlike the gravity reference this holds while the vehicle
+        accelerates: GPS velocity tells what the acceleration really was.
+        """
+        f_d = self._fd_dt / self._fd_t if self._fd_t > 0.0 else -GRAVITY_M_S2
+        self._fd_dt = self._fd_t = 0.0
+        if f_d > -0.5 * GRAVITY_M_S2:  # no usable lever (free fall, inverted): leave it to the bias
+            return
+        b_n, b_e, c_n, c_e = self.nav.take_bias_ne()
+        self.att.correct_tilt_ned(-b_e / f_d, b_n / f_d, -c_e / f_d, c_n / f_d)
+        self._r = self.att.dcm()
+        self._tilt_aided = True
 
     def _count_reset(self, t: int) -> None:
         self._resets += 1
