@@ -40,6 +40,7 @@ import scipy.signal as sig
 from scipy.linalg import expm, logm
 
 from mavpilot.models.vehicle_file import VehicleConfig
+from sitl.common import check_dt
 from sitl.truth import TruthState, euler_to_quat
 
 G_M_S2 = 9.81
@@ -111,13 +112,6 @@ def assemble_discrete(vehicle: VehicleConfig):
         C[row:row + r, i:i + k], D[row:row + r, inp] = Cb, Db[:, 0]
         i, row = i + k, row + r
     return Ad, Bd, C, D, T
-
-
-def _check_dt(dt_s: float) -> float:
-    dt = float(dt_s)
-    if not (math.isfinite(dt) and 0.0 < dt <= 1.0):
-        raise ValueError(f"dt_s must be finite and in (0, 1] s, got {dt_s!r}")
-    return dt
 
 
 class ElevonPlant:
@@ -249,7 +243,7 @@ class ElevonPlant:
         wind_ned_m_s : sequence of 3 floats
             Air-mass velocity over the ground, NED (m/s).
         """
-        dt = _check_dt(dt_s)
+        dt = check_dt(dt_s)
         c = [float(v) for v in controls]
         if len(c) != 3 or not all(math.isfinite(v) for v in c):
             raise ValueError(f"controls must be 3 finite values (elevon_left, elevon_right, throttle), got {controls!r}")

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from mavpilot.models.vehicle_file import VehicleConfig
+from sitl.common import check_dt
 from sitl.truth import TruthState, euler_to_quat, quat_multiply_rate, quat_to_dcm, quat_to_euler
 
 G_M_S2 = 9.81
@@ -44,13 +45,6 @@ _IU, _IV, _IP, _IQ, _IAS, _IBS, _IW, _IR, _IRFB = range(9)
 _MAX_RATE_RAD_S = 10.0
 _MAX_AIRSPEED_M_S = 30.0
 _DEFAULT_MAX_TILT_DEG = 30.0  # used only when the vehicle file has no [ground].max_touchdown_tilt_deg
-
-
-def _check_dt(dt_s: float) -> float:
-    dt = float(dt_s)
-    if not (math.isfinite(dt) and 0.0 < dt <= 1.0):
-        raise ValueError(f"dt_s must be finite and in (0, 1] s, got {dt_s!r}")
-    return dt
 
 
 class HeliPlant:
@@ -171,7 +165,7 @@ class HeliPlant:
         wind_ned_m_s : sequence of 3 floats
             Air-mass velocity over the ground, NED (m/s).
         """
-        dt = _check_dt(dt_s)
+        dt = check_dt(dt_s)
         c = [float(v) for v in controls]
         if len(c) != 4 or not all(math.isfinite(v) for v in c):
             raise ValueError(f"controls must be 4 finite values (d_lat, d_lon, d_col, d_ped), got {controls!r}")

@@ -16,6 +16,8 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from sitl.common import reject_unknown_options
+
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin, ned_to_lla
 from mavpilot.scheduler import RateDivider
 from mavpilot.topics import GpsSample, SensorSample
@@ -106,10 +108,7 @@ class SensorConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "SensorConfig":
         """Build from a plain dict (scenarios, CLI); unknown keys are an error."""
-        known = {f.name for f in fields(cls)}
-        bad = set(d) - known
-        if bad:
-            raise ValueError(f"unknown sensor option(s) {sorted(bad)}; known: {sorted(known)}")
+        reject_unknown_options(cls, d, "sensor")
         d = dict(d)
         if "gps_glitches" in d:
             d["gps_glitches"] = tuple(g if isinstance(g, GpsGlitch) else GpsGlitch(**g) for g in d["gps_glitches"])

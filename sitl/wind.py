@@ -17,9 +17,11 @@ u along the mean wind (north when calm), v to its right, w down.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
+
+from sitl.common import reject_unknown_options
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 FT_PER_M = 1.0 / 0.3048
@@ -117,10 +119,7 @@ class WindConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "WindConfig":
         """Build from a plain dict (scenario files, CLI); unknown keys are an error."""
-        known = {f.name for f in fields(cls)}
-        bad = set(d) - known
-        if bad:
-            raise ValueError(f"unknown wind option(s) {sorted(bad)}; known: {sorted(known)}")
+        reject_unknown_options(cls, d, "wind")
         d = dict(d)
         if "gusts" in d:
             d["gusts"] = tuple(g if isinstance(g, Gust) else Gust(**g) for g in d["gusts"])
