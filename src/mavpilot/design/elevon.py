@@ -162,10 +162,10 @@ def report(vehicle: VehicleConfig) -> dict:
     """The whole design as one JSON-able dict (keys eq10 ... and modes)."""
     derived = derive(vehicle)
     out: dict = {}
-    for key, sys in derived.items():
+    for key, tf_sys in derived.items():
         if key.startswith("_"):
             continue
-        entry = summary(sys)
+        entry = summary(tf_sys)
         if key in PRINTED:
             entry["printed"] = _printed_summary(key)
         out[key] = entry
