@@ -16,6 +16,7 @@ import numpy as np
 from mavpilot.models.vehicle_file import VehicleConfig
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
 from mavpilot.topics import GpsSample, SensorSample
+from sitl.battery import Battery, BatteryConfig, BatteryReading
 from sitl.elevon_plant import ElevonPlant
 from sitl.heli_plant import HeliPlant
 from sitl.sensors import SensorConfig, SensorSuite
@@ -43,11 +44,14 @@ class World:
         Root seed; sensors and wind get independent child streams.
     home : GeoOrigin
         NED origin for GPS and baro.
+    battery : BatteryConfig or dict, optional
+        Overrides of the vehicle file's ``[battery]`` figures (e.g. ``start_frac``).
     """
 
     def __init__(self, vehicle: VehicleConfig, start: dict | None = None,
                  sensors: SensorConfig | dict | None = None, wind: WindConfig | dict | None = None,
-                 seed: int = 0, home: GeoOrigin = DEFAULT_HOME) -> None:
+                 seed: int = 0, home: GeoOrigin = DEFAULT_HOME,
+                 battery: BatteryConfig | dict | None = None) -> None:
         if vehicle.kind not in PLANTS:
             raise ValueError(f"no plant for vehicle kind {vehicle.kind!r}")
         self.vehicle, self.home = vehicle, home
@@ -59,6 +63,9 @@ class World:
         sensor_seed, wind_seed = np.random.SeedSequence(seed).spawn(2)
         self.sensors = SensorSuite(sensors, sensor_seed, home, has_pitot=vehicle.kind == "fixed_wing")
         self.wind = WindModel(wind, wind_seed)
+        if not isinstance(battery, BatteryConfig):
+            battery = BatteryConfig.from_vehicle(vehicle, **(battery or {}))
+        self.battery = Battery(battery, vehicle.kind)
 
     @property
     def t_us(self) -> int:
@@ -83,6 +90,11 @@ class World:
         t_s = (p.t_us + int(round(dt * 1e6))) * 1e-6
         w = self.wind.wind_tuple(t_s, p.pos_ned_tuple, dt, p.airspeed_m_s)
         p.step(controls, armed, dt, w)
+        self.battery.step(controls, armed, dt)
+
+    def battery_reading(self) -> BatteryReading:
+        """Terminal voltage, current and state of charge now."""
+        return self.battery.reading()
 
     def sample_sensors(self, t_us: int | None = None) -> tuple[SensorSample, GpsSample | None]:
         """(IMU sample, GPS fix or None when not due) at ``t_us`` (default: now)."""
