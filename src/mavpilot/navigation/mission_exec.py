@@ -37,11 +37,13 @@ class Lander:
         self.point = np.zeros(3)
         self.landed = False
         self._still_since_us: int | None = None
+        self._descended = False
 
     def start(self, state: VehicleState, point: np.ndarray | None = None) -> None:
         self.point = np.array(self.f.stop_point(state) if point is None else point, dtype=float)
         self.landed = False
         self._still_since_us = None
+        self._descended = False
         self.f.reset(state)
 
     def step(self, t_us: int, dt: float, state: VehicleState, pos_ok: bool):
@@ -59,8 +61,12 @@ class Lander:
         else:
             sp = TrajectorySetpoint(t_us, NAN3, np.array([math.nan, math.nan, speed]))
             lagging = False
-        still = abs(float(state.vel_ned_m_s[2])) < p["NAV_LDET_VZ"]
-        if state.on_ground or (still and (lagging or alt < p["NAV_LDET_ALT_M"])):
+        vz = float(state.vel_ned_m_s[2])
+        still = abs(vz) < p["NAV_LDET_VZ"]
+        # A hovering vehicle lags the descending reference before it starts to sink:
+        # "stopped while lagging" means ground only after it has been seen descending.
+        self._descended = self._descended or vz > p["NAV_LDET_VZ"]
+        if state.on_ground or (still and ((lagging and self._descended) or alt < p["NAV_LDET_ALT_M"])):
             if self._still_since_us is None:
                 self._still_since_us = t_us
             if state.on_ground or (t_us - self._still_since_us) * 1e-6 >= p["NAV_LDET_S"]:
