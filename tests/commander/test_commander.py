@@ -199,3 +199,18 @@ def test_nan_state_fails_prearm():
     c = make()
     s = run(c, 0, 0.1, pos=(math.nan, 0, 0))
     assert any("position" in f for f in s.prearm_failures)
+
+
+def test_baro_drift_on_the_ground_does_not_make_a_landed_vehicle_airborne():
+    st_ = st
+    p = ParamStore()
+    c = Commander("helicopter", p)
+    def at(alt, vz=0.0, t=0):  # noqa: E306
+        return VehicleState(t, np.zeros(3), np.zeros(3), np.array([0, 0, vz]), np.array([0, 0, -alt]))
+    assert c.update(0, at(0.1)).landed_state == st_.LANDED_ON_GROUND
+    # GIVEN the altitude estimate drifts to 1.5 m (above LANDED_ALT_M = 1 m) while still
+    for k in range(1, 20):
+        s = c.update(k * 100_000, at(1.5, t=k * 100_000))
+    # THEN the vehicle is still on the ground; a real climb to 4 m is seen as in the air
+    assert s.landed_state == st_.LANDED_ON_GROUND
+    assert c.update(3_000_000, at(4.0, t=3_000_000)).landed_state == st_.LANDED_IN_AIR

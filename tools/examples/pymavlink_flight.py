@@ -87,6 +87,10 @@ def takeoff(m, alt_m: float = 10.0) -> None:
     arm(m)
     m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_NAV_TAKEOFF,
                             0, 0, 0, 0, 0, 0, 0, alt_m)
+    ack = wait_until(m, lambda msg: msg.get_type() == "COMMAND_ACK" and
+                     msg.command == MAV.MAV_CMD_NAV_TAKEOFF, "takeoff ACK", 10)
+    if ack.result != MAV.MAV_RESULT_ACCEPTED:
+        raise RuntimeError(f"takeoff refused (MAV_RESULT {ack.result}): see the vehicle's STATUSTEXT")
     wait_until(m, lambda msg: msg.get_type() == "GLOBAL_POSITION_INT" and
                abs(msg.relative_alt / 1000.0 - alt_m) < 0.5, f"altitude {alt_m} m", 60)
     print(f"at {alt_m} m")

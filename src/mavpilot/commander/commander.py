@@ -10,7 +10,7 @@ DO_SET_MODE / ARM_DISARM into :meth:`Commander.request_mode` /
 
 Result codes (MAV_RESULT), chosen and documented:
 
-* unknown mode number, or a mode that is reserved (SYSTEMID): ``DENIED``
+* unknown mode number, or a mode marked unavailable in the table: ``DENIED``
   (the value itself is invalid for this vehicle);
 * a valid mode whose preconditions fail (no position estimate): ``FAILED``,
   as ArduPilot answers a refused mode change;
@@ -278,12 +278,19 @@ class Commander:
         near_ground = state.on_ground or (slow and alt_m < p["LANDED_ALT_M"])
         touched = state.on_ground or nav.landed
         ls = self._landed_state
+        # Baro drift moves a grounded vehicle's altitude estimate by a metre or so: leaving
+        # ON_GROUND without a takeoff needs three times LANDED_ALT_M (hysteresis).
+        lift_off_m = 3.0 * p["LANDED_ALT_M"]
         if not self.armed:
-            ls = st.LANDED_ON_GROUND if near_ground else st.LANDED_IN_AIR
+            if ls == st.LANDED_ON_GROUND:
+                left = finite and (alt_m > lift_off_m or not slow)
+                ls = st.LANDED_IN_AIR if left else st.LANDED_ON_GROUND
+            else:
+                ls = st.LANDED_ON_GROUND if near_ground else st.LANDED_IN_AIR
         elif ls in (st.LANDED_ON_GROUND, st.LANDED_UNDEFINED):
             if nav.taking_off:
                 ls = st.LANDED_TAKEOFF
-            elif not state.on_ground and not nav.landed and alt_m > p["LANDED_ALT_M"]:
+            elif not state.on_ground and not nav.landed and alt_m > lift_off_m:
                 ls = st.LANDED_IN_AIR
             elif ls == st.LANDED_UNDEFINED:
                 ls = st.LANDED_ON_GROUND if near_ground else st.LANDED_IN_AIR

@@ -81,9 +81,12 @@ class GcsInterface:
         self.params.tick(t_us)
         self.missions.tick(t_us)
         self._announce(t_us)
+        built: dict[str, object] = {}  # each message is built once per tick, shared by the links
         for link_id in self.router.links():
             for name in self.streams.due(link_id, t_us):
-                msg = self.telemetry.build(name)
+                msg = built.get(name)
+                if msg is None:
+                    msg = built[name] = self.telemetry.build(name)
                 if msg is not None:
                     self.router.send_link(link_id, msg)
 
