@@ -52,8 +52,18 @@ def fly(
     seed: int = 1,
     noise: bool = True,
     param_overrides: dict[str, float] | None = None,
+    flight_log: str | None = None,
+    plant_vehicle: VehicleConfig | str | None = None,
 ) -> FlightResult:
-    """Fly one scenario and score it. See the module docstring."""
+    """Fly one scenario and score it. See the module docstring.
+
+    ``flight_log``: path of a full-rate flight log (.tlog, see
+    :mod:`mavpilot.flightlog`) to write, boot included, with the simulator's
+    truth as SIM_STATE; what ``mavpilot sysid`` reads.
+    ``plant_vehicle``: fly the autopilot (laws designed from ``vehicle``) on
+    this vehicle's plant instead, e.g. a law re-designed from an identified
+    file on the true model (same kind and actuators).
+    """
     vehicle = load_vehicle(vehicle) if isinstance(vehicle, str) else vehicle
     if isinstance(scenario, str):
         scenario = get_scenario(vehicle.kind, scenario)
@@ -62,7 +72,12 @@ def fly(
 
     start = dict(scenario.start)
     kick_body_m_s = start.pop("vel_body_m_s", None)  # applied at scenario t = 0, after boot
-    world = World(vehicle, start=start, sensors=_sensor_config(scenario, noise),
+    plant_v = vehicle if plant_vehicle is None else (
+        load_vehicle(plant_vehicle) if isinstance(plant_vehicle, str) else plant_vehicle)
+    if plant_v.kind != vehicle.kind or list(plant_v.section("actuators", "names")) != list(
+            vehicle.section("actuators", "names")):
+        raise ValueError(f"plant vehicle {plant_v.name!r} differs from {vehicle.name!r} in kind or actuators")
+    world = World(plant_v, start=start, sensors=_sensor_config(scenario, noise),
                   wind=scenario.wind if noise else None, seed=seed)
     ap = Autopilot(vehicle, law_name, home=world.home)
     for name, value in (param_overrides or {}).items():
@@ -77,19 +92,36 @@ def fly(
     names = list(vehicle.section("actuators", "names"))
     rec = FlightRecorder(n_steps, len(names))
     script = sorted(scenario.script, key=lambda e: e[0])
-    next_action = 0
     reached: list[int] = []
     messages: list[str] = []
+
+    log = _open_flight_log(flight_log, vehicle, world.home)
+    ap.attach_flight_log(log)
 
     def tick(k: int, step_plant: bool) -> None:
         t_us = k * dt_us  # autopilot time: boot (prime) + scenario time
         imu, gps = world.sample_sensors(t_us)
         if gps is not None:
             ap.on_gps(gps)
-        controls = ap.on_sensor(imu)
+        controls = ap.on_sensor(imu, world.truth if log is not None else None)
         if step_plant:
             world.step(controls.controls, controls.armed, dt_s)
 
+    try:
+        _run(tick, world, ap, rec, script, prime_steps, n_steps, dt_s, kick_body_m_s, reached, messages)
+    finally:
+        if log is not None:
+            log.close()
+    metrics = score(rec, scenario.measure_from_s, names)
+    metrics.update(_scenario_metrics(scenario, rec, reached, ap))
+    truth = world.truth
+    metrics["crashed"] = float(truth.crashed)
+    return FlightResult(vehicle.name, law_name, scenario.name, seed, metrics, rec, reached,
+                        messages, bool(truth.crashed), truth.crash_reason)
+
+
+def _run(tick, world, ap, rec, script, prime_steps, n_steps, dt_s, kick_body_m_s, reached, messages) -> None:
+    next_action = 0
     for k in range(prime_steps):
         tick(k, step_plant=False)
     if kick_body_m_s is not None:
@@ -108,12 +140,17 @@ def fly(
         if world.truth.crashed:
             break
 
-    metrics = score(rec, scenario.measure_from_s, names)
-    metrics.update(_scenario_metrics(scenario, rec, reached, ap))
-    truth = world.truth
-    metrics["crashed"] = float(truth.crashed)
-    return FlightResult(vehicle.name, law_name, scenario.name, seed, metrics, rec, reached,
-                        messages, bool(truth.crashed), truth.crash_reason)
+
+def _open_flight_log(path, vehicle: VehicleConfig, home):
+    if path is None:
+        return None
+    from mavpilot.flightlog import FlightLogWriter
+
+    names = list(vehicle.section("actuators", "names"))
+    thr = next((names.index(n) for n in ("throttle", "d_col") if n in names), None)
+    lo, hi = vehicle.actuator_limits()
+    rng = (float(lo[thr]), float(hi[thr])) if thr is not None else (0.0, 1.0)
+    return FlightLogWriter(path, throttle_channel=thr, throttle_range=rng, home=home)
 
 
 def _sensor_config(scenario: Scenario, noise: bool) -> SensorConfig:
@@ -129,6 +166,10 @@ def _run_action(ap: Autopilot, action: str, kwargs: dict, messages: list[str]) -
         result, reason = ap.arm(True, force=kwargs.get("force", False))
     elif action == "mode":
         result, reason = ap.set_mode(kwargs["mode"])
+    elif action == "params":  # as a GCS's PARAM_SET: e.g. the SID_* before a SYSTEMID entry
+        for name, value in kwargs.items():
+            ap.params.set(name, value)
+        result, reason = 0, ""
     else:
         raise ValueError(f"unknown scenario action {action!r}")
     if result != 0:
@@ -188,7 +229,8 @@ def main(args) -> int:
 
     vehicle = load_vehicle(args.vehicle)
     try:
-        result = fly(vehicle, args.law, args.scenario, args.duration, args.seed, noise=not args.no_noise)
+        result = fly(vehicle, args.law, args.scenario, args.duration, args.seed, noise=not args.no_noise,
+                     flight_log=getattr(args, "flight_log", None))
     except ValueError as exc:
         raise CliError(str(exc)) from None
     if args.plots:

@@ -15,9 +15,9 @@ from typing import Any
 
 from mavpilot.navigation import mission as ms
 
-# ArduCopter / ArduPlane mode numbers used by the scripts.
-COPTER_GUIDED, COPTER_LOITER, COPTER_CIRCLE, COPTER_AUTO = 4, 5, 7, 3
-PLANE_AUTO, PLANE_LOITER = 10, 12
+# ArduCopter / ArduPlane mode numbers used by the scripts (SYSTEMID: see commander.modes).
+COPTER_GUIDED, COPTER_LOITER, COPTER_CIRCLE, COPTER_AUTO, COPTER_SYSTEMID = 4, 5, 7, 3, 25
+PLANE_AUTO, PLANE_LOITER, PLANE_FBWB, PLANE_SYSTEMID = 10, 12, 6, 9
 
 
 @dataclass(frozen=True)
@@ -125,6 +125,52 @@ _add(Scenario(
     sensors={"gps_outages_s": ((60.0, 120.0),)},
     script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_AUTO})),
     measure_from_s=60.0,
+))
+
+
+def sysid_script(channels, hold_mode: int, sysid_mode: int, sid: dict[str, float],
+                 start_s: float = 10.0, rest_s: float = 5.0):
+    """(script, end time s): from ``start_s``, for each ``(channel, amplitude)`` set the
+    ``SID_*`` (``sid`` + SID_CHAN/SID_AMP), enter SYSTEMID, return to ``hold_mode`` after
+    the signal, rest ``rest_s``. The signal is sweep then doublet (SID_TYPE 2)."""
+    from mavpilot.sysid.excitation import from_params
+
+    t, script = start_s, []
+    for ch, amp in channels:
+        p = {**sid, "SID_CHAN": float(ch), "SID_AMP": float(amp), "SID_TYPE": 2.0}
+        script += [(t, "params", p), (t, "mode", {"mode": sysid_mode})]
+        t += from_params(p).duration_s + 1.0
+        script.append((t, "mode", {"mode": hold_mode}))
+        t += rest_s
+    return tuple(script), t
+
+
+# Rest before each signal (SID_LEAD_S) exceeds the 3 s the sweep record keeps after it.
+_HELI_SID = {"SID_F0_HZ": 0.2, "SID_F1_HZ": 2.0, "SID_T_S": 60.0, "SID_LEAD_S": 5.0,
+             "SID_DBL_S": 1.0, "SID_TAIL_S": 8.0, "SID_TAPER": 0.0, "SID_HOLD_S": 0.0}
+# (8)'s DC gain needs excitation below ~0.1 Hz: f0 = 0.1 Hz, a longer sweep and doublet.
+_WING_SID = {"SID_F0_HZ": 0.1, "SID_F1_HZ": 2.0, "SID_T_S": 90.0, "SID_LEAD_S": 5.0,
+             "SID_DBL_S": 2.0, "SID_TAIL_S": 10.0, "SID_TAPER": 0.0, "SID_HOLD_S": 0.0}
+_heli_sid, _heli_end = sysid_script([(0, 0.1), (1, 0.1), (2, 0.05), (3, 0.08)],
+                                    COPTER_LOITER, COPTER_SYSTEMID, _HELI_SID)
+_wing_sid, _wing_end = sysid_script([(0, 0.1), (1, 0.1)], PLANE_FBWB, PLANE_SYSTEMID, _WING_SID)
+_add(Scenario(
+    "sysid", "helicopter", _heli_end,
+    "System identification: hover in LOITER at 10 m, then SYSTEMID on d_lat, d_lon, d_col, "
+    "d_ped in turn (0.2-2 Hz sweep then a doublet, amplitudes 0.1 0.1 0.05 0.08, rest "
+    "between); sensor noise, calm air. Fly with flight_log= for `mavpilot sysid`.",
+    start=_copter_hover_start(),
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": COPTER_LOITER})) + _heli_sid,
+    measure_from_s=5.0,
+))
+_add(Scenario(
+    "sysid", "fixed_wing", _wing_end,
+    "System identification: level flight at 120 m (FBWB), then SYSTEMID on elevon_left and "
+    "elevon_right in turn (0.1-2 Hz sweep then a doublet, amplitude 0.1 = 2 deg, rest between); "
+    "sensor noise, calm air. Fly with flight_log= for `mavpilot sysid`.",
+    start={"airborne": True, "alt_m": 120.0},
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_FBWB})) + _wing_sid,
+    measure_from_s=5.0,
 ))
 
 

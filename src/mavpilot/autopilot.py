@@ -14,6 +14,9 @@ base rate, driven by the sensor sample's timestamp):
 2. commander.update (at ``AP_NAV_RATE_HZ``) -> CommanderStatus
 3. navigator.update (same rate) -> NavOutput (setpoints, mission events)
 4. law.update -> ActuatorControls
+5. excitation (SYSTEMID only): the ``SID_*`` signal added to one actuator
+   after the law, clipped to the actuator limits (:class:`ExcitationStage`)
+6. flight log (if attached): state, the controls sent, the injection, truth
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mavpilot.commander.commander import Commander
-from mavpilot.commander.status import CommanderStatus, GcsLinkStatus
+from mavpilot.commander.modes import SYSTEMID_MODE
+from mavpilot.commander.status import SEV_INFO, SEV_WARNING, CommanderStatus, GcsLinkStatus
 from mavpilot.estimation import Estimator
 from mavpilot.laws import make_law
 from mavpilot.models import VehicleConfig
@@ -32,6 +36,7 @@ from mavpilot.navigation.mission import Mission
 from mavpilot.navigation.navigator import Navigator, NavOutput
 from mavpilot.params import ParamDef, ParamStore
 from mavpilot.scheduler import RateDivider
+from mavpilot.sysid import excitation
 from mavpilot.topics import (ActuatorControls, AttitudeSetpoint, ControlMode, GpsSample, SensorSample,
                              VehicleState)
 
@@ -49,8 +54,89 @@ class AutopilotEvents:
     messages: list[tuple[int, str]] = field(default_factory=list)  # (MAV_SEVERITY, text)
 
 
+class ExcitationStage:
+    """SYSTEMID's injection: the ``SID_*`` signal on one actuator, after the law.
+
+    The signal (:func:`mavpilot.sysid.excitation.from_params`) starts at
+    the tick the mode is entered (t = 0 of the signal; its lead-in is the
+    rest before it), and is read from the parameters at that moment, so a
+    script sets ``SID_*`` and then changes mode. Leaving the mode, a
+    failsafe, or disarming stops it. When the signal ends the mode keeps
+    holding with nothing added. Announced as STATUSTEXT ``SYSID start ch N``,
+    ``SYSID done`` (or ``SYSID stopped: why``).
+
+    Parameters
+    ----------
+    params : ParamStore
+        Holds the ``SID_*`` parameters.
+    lo, hi : array
+        Actuator limits (vehicle-file order), for the clip.
+    """
+
+    def __init__(self, params: ParamStore, lo, hi) -> None:
+        self.params = params
+        self.lo, self.hi = np.asarray(lo, float), np.asarray(hi, float)
+        self.signal = None
+        self.channel = -1
+        self._t0_us = 0
+        self._entry: int | None = None  # mode entry that started (or refused) the run
+        self.messages: list[tuple[int, str]] = []
+
+    @property
+    def active(self) -> bool:
+        return self.signal is not None
+
+    def update(self, t_us: int, status: CommanderStatus, controls: ActuatorControls,
+               sysid_mode: int) -> tuple[ActuatorControls, tuple[int, float] | None]:
+        """(controls with the injection, (channel, value) or None) for this tick."""
+        in_mode = status.custom_mode == sysid_mode and status.armed and not status.failsafes
+        if not in_mode:
+            if self.active:
+                why = ("left SYSTEMID" if status.custom_mode != sysid_mode
+                       else "disarmed" if not status.armed else "failsafe " + ",".join(sorted(status.failsafes)))
+                self._stop(SEV_WARNING, f"SYSID stopped: {why}")
+            if status.custom_mode != sysid_mode:
+                self._entry = None
+            return controls, None
+        if self._entry != status.mode_entry_count and not self.active:
+            self._entry = status.mode_entry_count
+            self._start(t_us)
+        if not self.active:
+            return controls, None
+        t_s = (t_us - self._t0_us) * 1e-6
+        if t_s >= self.signal.duration_s:
+            self._stop(SEV_INFO, "SYSID done")
+            return controls, None
+        v = float(self.signal.value(t_s))
+        c = np.array(controls.controls, dtype=float)
+        ch = self.channel
+        c[ch] = min(max(c[ch] + v, self.lo[ch]), self.hi[ch])
+        return ActuatorControls(controls.timestamp_us, c, controls.armed), (ch, v)
+
+    def _start(self, t_us: int) -> None:
+        ch = int(round(self.params["SID_CHAN"]))
+        if ch >= self.lo.size:
+            self.messages.append((SEV_WARNING, f"SYSID: SID_CHAN {ch} > last channel {self.lo.size - 1}"))
+            return
+        try:
+            self.signal = excitation.from_params(self.params)
+        except ValueError as exc:
+            self.messages.append((SEV_WARNING, f"SYSID: {exc}"))
+            return
+        self.channel, self._t0_us = ch, int(t_us)
+        self.messages.append((SEV_INFO, f"SYSID start ch {ch}"))
+
+    def _stop(self, severity: int, text: str) -> None:
+        self.signal = None
+        self.messages.append((severity, text))
+
+
 class Autopilot:
-    """Wires one vehicle together. See the module docstring for the tick."""
+    """Wires one vehicle together. See the module docstring for the tick.
+
+    ``flight_log`` (a :class:`mavpilot.flightlog.FlightLogWriter`, or
+    attached later with :meth:`attach_flight_log`) receives every tick.
+    """
 
     def __init__(
         self,
@@ -58,6 +144,7 @@ class Autopilot:
         law: str | None = None,
         params: ParamStore | None = None,
         home: GeoOrigin = DEFAULT_HOME,
+        flight_log=None,
     ) -> None:
         self.vehicle = vehicle
         self.kind = vehicle.kind
@@ -67,6 +154,7 @@ class Autopilot:
         self.params.declare(Estimator.param_defs())
         self.params.declare(Commander.param_defs(self.kind))
         self.params.declare(Navigator.param_defs(self.kind))
+        self.params.declare(excitation.param_defs())
         self.mission = Mission()
         self.estimator = Estimator(self.params, origin=home)
         self.commander = Commander(self.kind, self.params)
@@ -84,14 +172,25 @@ class Autopilot:
         self.last_gps: GpsSample | None = None
         self._last_mode: ControlMode | None = None
         self._events = AutopilotEvents()
+        self.sysid_mode = SYSTEMID_MODE[self.kind]
+        self.excitation = ExcitationStage(self.params, *vehicle.actuator_limits())
+        self.injection: tuple[int, float] | None = None
+        self.flight_log = flight_log
+
+    def attach_flight_log(self, flight_log) -> None:
+        """Log every following tick to ``flight_log`` (None detaches)."""
+        self.flight_log = flight_log
 
     # -- sensor inputs ----------------------------------------------------
     def on_gps(self, sample: GpsSample) -> None:
         self.last_gps = sample
         self.estimator.update_gps(sample)
 
-    def on_sensor(self, sample: SensorSample) -> ActuatorControls:
-        """One control tick; returns the actuator commands to send to the plant."""
+    def on_sensor(self, sample: SensorSample, truth=None) -> ActuatorControls:
+        """One control tick; returns the actuator commands to send to the plant.
+
+        ``truth`` (SITL only: the simulator's TruthState) goes to the flight log.
+        """
         t_us = sample.timestamp_us
         self.estimator.update_imu(sample)
         state = self.estimator.state()
@@ -101,8 +200,15 @@ class Autopilot:
         mode = self.status.control_mode
         if self._mode_changed(mode):
             self.law.reset(state)
-        self.controls = self.law.update(t_us, state, self.nav.trajectory, self.nav.attitude, mode)
-        return self.controls
+        controls = self.law.update(t_us, state, self.nav.trajectory, self.nav.attitude, mode)
+        controls, self.injection = self.excitation.update(t_us, self.status, controls, self.sysid_mode)
+        if self.excitation.messages:
+            self._events.messages.extend(self.excitation.messages)
+            self.excitation.messages = []
+        self.controls = controls
+        if self.flight_log is not None:
+            self.flight_log.log_tick(t_us, state, controls, self.injection, truth)
+        return controls
 
     def _update_modes(self, t_us: int, state: VehicleState) -> None:
         nav_status = self.nav.status if self.nav is not None else None

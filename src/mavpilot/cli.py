@@ -31,12 +31,14 @@ def _add_fly(sub) -> None:
     p.add_argument("--vehicle", default="heli", help="heli, elevon, or a vehicle .toml path")
     p.add_argument("--law", default=None,
                    help="heli: cascaded | lqg; elevon: designed | field (default: cascaded / field)")
-    p.add_argument("--scenario", default="hover", help="hover, gust-recovery, circle, gps-loss, waypoints, turbulence")
+    p.add_argument("--scenario", default="hover", help="hover, gust-recovery, circle, gps-loss, sysid, waypoints, turbulence")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, default=1, help="seed for every noise source")
     p.add_argument("--json", action="store_true", help="print metrics as one JSON object")
     p.add_argument("--plots", metavar="DIR", default=None, help="write PNG time histories to DIR")
     p.add_argument("--no-noise", action="store_true", help="perfect sensors, no wind (for debugging a law)")
+    p.add_argument("--flight-log", metavar="PATH", default=None,
+                   help="write the full-rate flight log (.tlog, what `mavpilot sysid` reads)")
     p.set_defaults(func=_handler("sitl.fly:main"))
 
 
@@ -56,19 +58,31 @@ def _add_design(sub) -> None:
 
 
 def _add_sitl(sub) -> None:
-    p = sub.add_parser("sitl", help="start a SITL plant and an autopilot, ready for ground stations",
+    p = sub.add_parser("sitl", help="start a SITL plant and an autopilot (or a team), ready for ground stations",
                        description="Start the plant process and the autopilot process and supervise both. "
                                    "By default the autopilot sends to udp 127.0.0.1:14550 and 127.0.0.1:14540+N "
-                                   "and serves MAVLink on tcp 5760+10N.")
+                                   "and serves MAVLink on tcp 5760+10N. With --count or --team: one plant process "
+                                   "steps every vehicle on one lockstep clock and a few autopilot host processes "
+                                   "run the autopilots; vehicle i (0-based) is sysid i+1 at instance N+i "
+                                   "(tcp 5760+10(N+i), udp 14540+N+i), and every vehicle sends to udp 14550.")
     p.add_argument("--vehicle", default="heli", help="heli, elevon, or a vehicle .toml path")
     p.add_argument("--law", default=None, help="heli: cascaded | lqg; elevon: designed | field")
     p.add_argument("--speedup", type=float, default=1.0, help="times real time; 0 = as fast as possible")
     p.add_argument("--instance", type=int, default=0, help="instance number N (port offsets)")
-    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
+    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (one vehicle; a team uses 1..N)")
+    p.add_argument("--count", type=int, default=1, metavar="N",
+                   help="fly N vehicles of --vehicle, in a line east of home --spacing m apart")
+    p.add_argument("--team", default=None, metavar="FILE",
+                   help="team file (TOML): [[vehicle]] tables with type (heli/elevon/path), optional law, "
+                        "start north_m/east_m from home or lat/lon, count (mixed teams)")
+    p.add_argument("--spacing", type=float, default=5.0, metavar="M", help="--count line spacing (m)")
+    p.add_argument("--hosts", type=int, default=None, metavar="H",
+                   help="autopilot host processes for a team (default: one per core, at most N)")
     p.add_argument("--home", default=None, metavar="LAT,LON,ALT", help="home position (default: CMAC, Canberra)")
-    p.add_argument("--seed", type=int, default=1, help="seed for every noise source")
+    p.add_argument("--seed", type=int, default=1, help="seed for every noise source (a team: seed + index)")
     p.add_argument("--out", action="append", default=[], metavar="ADDR",
-                   help="extra ground-station link (udpout:H:P, udpin:H:P, tcp:H:P, tcpin:H:P, serial:DEV:BAUD)")
+                   help="extra ground-station link (udpout:H:P, udpin:H:P, tcp:H:P, tcpin:H:P, serial:DEV:BAUD); "
+                        "in a team every vehicle opens it")
     p.add_argument("--no-default-outs", action="store_true", help="do not send to 14550/14540")
     _add_world_options(p)
     p.add_argument("--params", default=None, metavar="FILE", help="parameter file to load at start")

@@ -48,7 +48,7 @@ def test_initial_mode_and_status_fields():
 MODE_CASES = [
     (4, st.MAV_RESULT_ACCEPTED, ""),             # GUIDED with a position estimate
     (99, st.MAV_RESULT_DENIED, "no mode 99"),    # not in the ArduCopter table
-    (25, st.MAV_RESULT_DENIED, "SYSTEMID"),      # reserved for a later issue
+    (25, st.MAV_RESULT_ACCEPTED, ""),            # SYSTEMID holds position like LOITER
 ]
 
 

@@ -8,7 +8,7 @@ from mavpilot.commander.status import NavMode
 HELI = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
         "CIRCLE": 7, "LAND": 9, "POSHOLD": 16, "SYSTEMID": 25}
 WING = {"MANUAL": 0, "CIRCLE": 1, "STABILIZE": 2, "FBWA": 5, "FBWB": 6, "CRUISE": 7,
-        "AUTO": 10, "RTL": 11, "LOITER": 12, "TAKEOFF": 13, "GUIDED": 15}
+        "AUTO": 10, "RTL": 11, "LOITER": 12, "TAKEOFF": 13, "GUIDED": 15, "SYSTEMID": 9}
 
 
 @pytest.mark.parametrize("kind, table", [("helicopter", HELI), ("fixed_wing", WING)])
@@ -29,6 +29,8 @@ CASES = [
     ("fixed_wing", "FBWB", True, False, False, True, False, True),
     ("fixed_wing", "AUTO", True, True, True, True, True, True),
     ("fixed_wing", "RTL", True, True, True, True, True, False),
+    ("helicopter", "SYSTEMID", True, True, True, True, True, False),       # LOITER's loops hold
+    ("fixed_wing", "SYSTEMID", True, False, False, True, False, False),    # level: heading + alt
 ]
 
 
@@ -47,9 +49,13 @@ def test_gps_loss_fallbacks():
     assert wing.by_name("AUTO").gps_loss_nav == NavMode.HEADING_ALT
 
 
-def test_systemid_reserved_and_unknown_names():
+def test_systemid_available_and_unknown_names():
+    from mavpilot.commander.modes import SYSTEMID_MODE
+
     t = ModeTable("helicopter")
-    assert not t.get(25).available and "SYSTEMID" in t.get(25).unavailable_reason
+    assert t.get(25).available and t.get(25).nav == NavMode.HOLD
+    assert ModeTable("fixed_wing").get(SYSTEMID_MODE["fixed_wing"]).nav == NavMode.HEADING_ALT
+    assert SYSTEMID_MODE == {"helicopter": 25, "fixed_wing": 9}
     assert t.get(99) is None
     with pytest.raises(KeyError, match="no mode 'FBWA'"):
         t.by_name("FBWA")

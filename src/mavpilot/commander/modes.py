@@ -22,7 +22,8 @@ guided (GCS targets)      GUIDED 4        all
 mission                   AUTO 3          all
 return / land             RTL 6, LAND 9   all (LAND degrades to attitude + descent)
 circle (10 m scenario)    CIRCLE 7        all
-system identification     SYSTEMID 25     reserved for the sysid issue: refused
+system identification     SYSTEMID 25     all (holds where it was entered, as LOITER)
+                                          + the SID_* excitation on one actuator
 ========================  ==============  ==========================================
 
 Wing (P15035 seed):
@@ -40,7 +41,21 @@ loiter / circle           LOITER 12,      all
                           CIRCLE 1
 return home and loiter    RTL 11          all
 climb-out                 TAKEOFF 13      all (hand-launched airborne in SITL)
+system identification     SYSTEMID 9      attitude, altitude: level flight holding
+                                          the entry heading and altitude (as FBWB,
+                                          no GPS needed) + the SID_* excitation
 ========================  ==============  ==========================================
+
+SYSTEMID (both vehicles) is the mode that injects the ``SID_*`` excitation
+(:mod:`mavpilot.sysid.excitation`) on actuator ``SID_CHAN`` after the law's
+output; the injection itself lives in :class:`mavpilot.autopilot.Autopilot`.
+ArduCopter numbers it 25. ArduPlane has no such mode: the wing uses 9, a
+number ArduPlane's table leaves unused (8 AUTOTUNE, 10 AUTO), so no ground
+station shows it as another plane mode; pymavlink's ``mode_mapping()`` does
+not know it, so scripts set it by number. The wing flies straight and level
+in it (heading + altitude hold) rather than loitering, so a sweep is not
+flown through a turn's coupling. Arming in SYSTEMID is refused: enter it from
+a flying hold.
 
 Deviation from ArduPlane: CIRCLE here is a GPS loiter about a centre beside
 the vehicle (ArduPlane's is a GPS-less bank), because the elevon law flies
@@ -99,9 +114,8 @@ HELI_MODES: tuple[ModeSpec, ...] = (
     # LAND works without GPS: it keeps descending on attitude + baro.
     _full(9, "LAND", _A.LAND, False, _A.LAND, needs_position=False),
     _full(16, "POSHOLD", _A.HOLD, True, _A.ALT_HOLD),
-    ModeSpec(25, "SYSTEMID", _A.ATTITUDE, True, False, False, True, False, False,
-             available=False,
-             unavailable_reason="SYSTEMID is reserved for the system-identification issue and not built yet"),
+    # SYSTEMID: LOITER's loops hold the entry point while the excitation runs.
+    _full(25, "SYSTEMID", _A.HOLD, False, _A.ALT_HOLD),
 )
 
 WING_MODES: tuple[ModeSpec, ...] = (
@@ -116,7 +130,12 @@ WING_MODES: tuple[ModeSpec, ...] = (
     _full(12, "LOITER", _A.HOLD, True, _A.HEADING_ALT),
     _full(13, "TAKEOFF", _A.TAKEOFF, True, _A.HEADING_ALT),
     _full(15, "GUIDED", _A.GUIDED, True, _A.HEADING_ALT),
+    # SYSTEMID (not an ArduPlane mode, see the module docstring): FBWB's loops, level flight.
+    ModeSpec(9, "SYSTEMID", _A.HEADING_ALT, True, False, False, True, False, False),
 )
+
+#: SYSTEMID's number per vehicle kind (the autopilot injects the excitation in it).
+SYSTEMID_MODE = {"helicopter": 25, "fixed_wing": 9}
 
 
 class ModeTable:

@@ -141,7 +141,10 @@ def read_log(path: str | Path, rate_hz: float = 50.0, input_names=None, act_min=
     if not lpn:
         raise LogError(f"log {path} has no LOCAL_POSITION_NED messages (velocity)")
     # record time -> boot time offset, from the attitude messages (which carry both)
-    off_s = float(np.median([m._timestamp - m.time_boot_ms * 1e-3 for m in att]))
+    lag = np.array([m._timestamp - m.time_boot_ms * 1e-3 for m in att])
+    # the flight log stamps records with the exact tick time and time_boot_ms is that time
+    # floored to 1 ms: the smallest difference is the true offset (the median is up to 1 ms late)
+    off_s = float(lag.min() if rows["ACTUATOR_OUTPUT_STATUS"] else np.median(lag))
 
     t_att = np.array([m.time_boot_ms * 1e-3 for m in att])
     A = np.array([(m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed) for m in att])
@@ -182,6 +185,11 @@ def read_log(path: str | Path, rate_hz: float = 50.0, input_names=None, act_min=
         raise LogError(f"log {path}: attitude, position and actuator data do not overlap in time")
     dt = 1.0 / rate_hz
     t = t0 + dt * np.arange(int(np.floor((t1 - t0) / dt + 1e-9)) + 1)
+    if source == "actuator_output_status" and t_in.size > 1 and \
+            abs(float(np.median(np.diff(t_in))) * rate_hz - 1.0) < 1e-3:
+        # read at the tick rate: use the ticks' own times (a 30 Hz tick is 33333 us, so a
+        # k/30 s grid drifts off the ticks and interpolation would blend neighbours)
+        t = t_in[(t_in >= t0 - 1e-9) & (t_in <= t1 + 1e-9)]
 
     def interp(tt, col):
         return np.interp(t, tt, col)
@@ -200,7 +208,13 @@ def read_log(path: str | Path, rate_hz: float = 50.0, input_names=None, act_min=
         out["alt_msl"] = np.interp(t, th, alt)
     else:
         out["airspeed"] = np.full(t.size, np.nan)
-    inputs = np.column_stack([interp(t_in, U[:, k]) for k in range(U.shape[1])])
+    if source == "actuator_output_status":
+        # every tick's command, held until the next one (zero-order hold, as the plant sees it):
+        # linear interpolation would blend two ticks' commands once the grid drifts off them
+        k_in = np.clip(np.searchsorted(t_in, t + 1e-7, side="right") - 1, 0, t_in.size - 1)
+        inputs = U[k_in]
+    else:
+        inputs = np.column_stack([interp(t_in, U[:, k]) for k in range(U.shape[1])])
 
     inj = np.full(t.size, np.nan)
     chan = np.full(t.size, -1.0)

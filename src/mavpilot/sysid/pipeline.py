@@ -6,6 +6,16 @@ the 11-state model's entries (:mod:`mavpilot.sysid.heli`).
 Wing (``kind = "fixed_wing"``): elevons -> dA = (dL + dR)/2, dD = dL - dR in
 degrees (``[mixing].elevon_max_deg``), outputs q p r in deg/s, as the P15035
 models are identified; MIMO ARX at the fit rate (default 5 Hz, na 3, nb 2, nk 1).
+
+Wing outputs ``"rates"`` (default): gyro q p r, as on the real wing.
+``"angles"``: theta, phi (and gyro r) with the vehicle file's rate-to-angle
+maps ``theta_q``, ``phi_p`` divided out at the 5 Hz grid
+(:func:`angle_maps`), meant to give the models' own q, p from the SITL
+plant, whose body rates are Euler-angle derivatives of ``theta_q * (7)``
+and ``phi_p * (8)``, not (7)/(8)'s internal q, p (scaled by the paper's
+maps, ~0.1 at mid band, with a washout at DC). Not yet accurate on
+closed-loop 30 Hz SITL logs (the 5 Hz relation holds only for inputs held
+at 5 Hz): see docs/sysid.md.
 """
 
 from __future__ import annotations
@@ -21,7 +31,33 @@ from mavpilot.sysid.logread import read_log
 
 HELI_OUT = ("p", "q", "r", "w")
 WING_OUT = ("q", "p", "r")
+WING_ANGLE_OUT = ("theta", "phi", "r")
 WING_MODELS = (("q_dA", 0, 0), ("p_dD", 1, 1), ("r_dD", 2, 1))  # (name, output, input)
+
+
+def angle_maps(vehicle) -> dict[int, tuple]:
+    """Output column -> (num, den) of the rate-to-angle map to divide out (wing, ``"angles"``)."""
+    out = {}
+    for col, name in ((0, "theta_q"), (1, "phi_p")):
+        tf = vehicle.tf(name)
+        if len(np.trim_zeros(np.asarray(tf.num, float), "f")) != len(tf.den):
+            raise ValueError(f"{vehicle.path}: [models.{name}] must be biproper to be divided out")
+        out[col] = (np.asarray(tf.num, float), np.asarray(tf.den, float), tf.dt_s)
+    return out
+
+
+def undo_angle_maps(y: np.ndarray, maps: dict | None, rate_hz: float) -> np.ndarray:
+    """``y`` (N, 3) at the maps' rate with angle columns turned back into the models' rates."""
+    if not maps:
+        return y
+    from scipy import signal
+
+    y = np.array(y, float, copy=True)
+    for col, (num, den, dt) in maps.items():
+        if abs(dt * rate_hz - 1.0) > 1e-9:
+            raise ValueError(f"angle map is at {1 / dt:g} Hz, the data at {rate_hz:g} Hz")
+        y[:, col] = signal.lfilter(den, np.trim_zeros(num, "f"), y[:, col])
+    return y
 
 
 def load(log, vehicle, rate_hz: float = 50.0, use_truth: bool = False):
@@ -39,8 +75,14 @@ def wing_transform(vehicle):
     return tf
 
 
-def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: float = 10.0):
-    """Preprocessed segments of ``kinds`` (list of SegmentData) for the vehicle's channels."""
+def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: float = 10.0,
+             wing_outputs: str = "rates"):
+    """Preprocessed segments of ``kinds`` (list of SegmentData) for the vehicle's channels.
+
+    ``wing_outputs``: ``"rates"`` (q p r) or ``"angles"`` (theta phi r), degrees (module docstring).
+    """
+    if wing_outputs not in ("rates", "angles"):
+        raise ValueError(f"wing_outputs must be 'rates' or 'angles', got {wing_outputs!r}")
     segs = []
     for s in sg.find_segments(data):
         # one record per excitation: a mixed input (both elevons) shows on two channels at once
@@ -51,8 +93,9 @@ def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: flo
     if vehicle.kind == "helicopter":
         return [sg.prepare(data, s, range(4), HELI_OUT, pre_s, cutoff_hz) for s in segs]
     out = []
+    outs = WING_OUT if wing_outputs == "rates" else WING_ANGLE_OUT
     for s in segs:
-        d = sg.prepare(data, s, [0, 1], WING_OUT, pre_s, cutoff_hz, input_transform=wing_transform(vehicle))
+        d = sg.prepare(data, s, [0, 1], outs, pre_s, cutoff_hz, input_transform=wing_transform(vehicle))
         d.y = np.degrees(d.y)
         out.append(d)
     return out
@@ -87,8 +130,12 @@ def fit_heli(sets, vehicle, f_lo_hz=0.2, f_hi_hz=2.0, axes=None):
     return A2, B2, {"axes": report, "changed": changed}
 
 
-def fit_wing(sets, na=3, nb=2, nk=1, fit_rate_hz=5.0, resample="pick"):
-    data = [arx_mod.resample(s.u, s.y, s.rate_hz, fit_rate_hz, resample) for s in sets]
+def fit_wing(sets, na=3, nb=2, nk=1, fit_rate_hz=5.0, resample="pick", maps: dict | None = None):
+    """MIMO ARX of (7)-(9) on ``sets``; ``maps`` (:func:`angle_maps`) for ``"angles"`` sets."""
+    data = []
+    for s in sets:
+        u, y = arx_mod.resample(s.u, s.y, s.rate_hz, fit_rate_hz, resample)
+        data.append((u, undo_angle_maps(y, maps, fit_rate_hz)))
     m = arx_mod.fit_arx(data, na, nb, nk, 1.0 / fit_rate_hz, sets[0].input_names, list(WING_OUT))
     models, report = {}, {}
     for name, i, j in WING_MODELS:
@@ -128,10 +175,11 @@ def heli_sim(vehicle, d):
     return out
 
 
-def wing_sim(vehicle, d, fit_rate_hz: float):
+def wing_sim(vehicle, d, fit_rate_hz: float, maps: dict | None = None):
     """Free-run and one-step-ahead q p r of the vehicle's (7)-(9) at their rate, on segment ``d``."""
     tf0 = vehicle.tf("q_dA")
     u, y = arx_mod.resample(d.u, d.y, d.rate_hz, 1.0 / tf0.dt_s)
+    y = undo_angle_maps(y, maps, 1.0 / tf0.dt_s)
     ysim, yone = np.zeros_like(y), np.zeros_like(y)
     for name, i, j in WING_MODELS:
         tf = vehicle.tf(name)
@@ -146,9 +194,10 @@ def wing_sim(vehicle, d, fit_rate_hz: float):
     return u, y, ysim, yone, tf0.dt_s
 
 
-def validate(data, vehicle, plots_dir=None) -> list[dict]:
+def validate(data, vehicle, plots_dir=None, wing_outputs: str = "rates") -> list[dict]:
     """Fit % and one-step error of ``vehicle`` on every doublet in ``data``."""
-    sets = prepared(data, vehicle, kinds=("doublet",))
+    sets = prepared(data, vehicle, kinds=("doublet",), wing_outputs=wing_outputs)
+    maps = angle_maps(vehicle) if vehicle.kind != "helicopter" and wing_outputs == "angles" else None
     results = []
     for k, d in enumerate(sets):
         if vehicle.kind == "helicopter":
@@ -156,7 +205,7 @@ def validate(data, vehicle, plots_dir=None) -> list[dict]:
             y, u, t, yone = d.y, d.u, d.t_s, None
             names = list(HELI_OUT)
         else:
-            u, y, ysim, yone, dt = wing_sim(vehicle, d, 5.0)
+            u, y, ysim, yone, dt = wing_sim(vehicle, d, 5.0, maps)
             t = d.t_s[0] + dt * np.arange(y.shape[0])
             names = list(WING_OUT)
         rep = {"segment": d.segment.as_dict(), "outputs": va.report(names, y, ysim, yone)}

@@ -1,0 +1,107 @@
+"""Autopilot wiring: the SYSTEMID injection stage and the flight-log hook."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mavpilot.autopilot import Autopilot, ExcitationStage
+from mavpilot.commander import status as st
+from mavpilot.params import ParamStore
+from mavpilot.sysid import excitation
+from mavpilot.topics import ActuatorControls, ControlMode
+
+
+def _status(mode: int, entry: int = 1, armed: bool = True, failsafes=frozenset()) -> st.CommanderStatus:
+    return st.CommanderStatus(0, armed, mode, "X", ControlMode(0, armed, True, True, True, True),
+                              st.NavMode.HOLD, st.LANDED_IN_AIR, frozenset(failsafes), True, (), entry)
+
+
+def _stage(**sid):
+    p = ParamStore(excitation.param_defs())
+    for k, v in {"SID_TYPE": 1, "SID_AMP": 0.2, "SID_DBL_S": 1.0, "SID_LEAD_S": 0.5,
+                 "SID_TAIL_S": 1.0, "SID_CHAN": 1, **sid}.items():
+        p.set(k, v)
+    return ExcitationStage(p, [-1.0] * 4, [1.0] * 4)
+
+
+def _run(stage, mode, t0_s, t1_s, trim=0.0, entry=1, **kw):
+    out = []
+    for t_s in np.arange(t0_s, t1_s, 0.02):
+        c = ActuatorControls(int(t_s * 1e6), np.full(4, trim), True)
+        c2, inj = stage.update(int(round(t_s * 1e6)), _status(mode, entry, **kw), c, 25)
+        out.append((t_s, c2.controls.copy(), inj))
+    return out
+
+
+def test_doublet_added_after_the_law_on_the_chosen_channel_then_done():
+    s = _stage()
+    rows = _run(s, 25, 10.0, 14.0, trim=0.1)
+    assert s.messages[0] == (st.SEV_INFO, "SYSID start ch 1")
+    u = np.array([r[1] for r in rows])
+    t = np.array([r[0] for r in rows])
+    assert np.allclose(u[:, [0, 2, 3]], 0.1)                   # other channels untouched
+    assert u[(t > 10.6) & (t < 11.4), 1] == pytest.approx(0.3)  # +a after the 0.5 s lead
+    assert u[(t > 11.6) & (t < 12.4), 1] == pytest.approx(-0.1)
+    assert (st.SEV_INFO, "SYSID done") in s.messages           # 3.5 s signal ended
+    assert rows[-1][2] is None and np.allclose(u[-1], 0.1)     # keeps holding, nothing added
+    assert rows[5][2] == (1, 0.0)                              # lead-in logged as injection 0
+
+
+def test_injection_is_clipped_and_stops_when_leaving_or_failsafe():
+    s = _stage(SID_AMP=0.5)
+    rows = _run(s, 25, 0.0, 1.2, trim=0.8)
+    assert max(r[1][1] for r in rows) == pytest.approx(1.0)     # clipped to the actuator max
+    _run(s, 5, 1.2, 1.3)
+    assert s.messages[-1] == (st.SEV_WARNING, "SYSID stopped: left SYSTEMID") and not s.active
+    s2 = _stage()
+    _run(s2, 25, 0.0, 0.1)
+    _run(s2, 25, 0.1, 0.2, failsafes={"gps"})
+    assert "failsafe gps" in s2.messages[-1][1]
+    # no restart in the same mode entry; a new entry restarts
+    _run(s2, 25, 0.2, 0.3)
+    assert not s2.active
+    _run(s2, 25, 0.3, 0.4, entry=2)
+    assert s2.active
+
+
+def test_bad_channel_or_parameters_are_announced_not_raised():
+    s = _stage(SID_CHAN=7)
+    rows = _run(s, 25, 0.0, 0.1)
+    assert rows[-1][2] is None and "SID_CHAN 7" in s.messages[0][1]
+    s = _stage(SID_TYPE=0, SID_T_S=5.0, SID_F0_HZ=0.2)  # 2 long periods of 5 s do not fit in 5 s
+    _run(s, 25, 0.0, 0.1)
+    assert s.messages[0][1].startswith("SYSID: sweep_s")
+
+
+class _Log:
+    def __init__(self):
+        self.rows = []
+
+    def log_tick(self, t_us, state, controls, injection, truth):
+        self.rows.append((t_us, controls.controls.copy(), injection, truth))
+
+
+def test_autopilot_declares_sid_params_and_logs_every_tick():
+    from sitl.world import World
+    from mavpilot.models import load_vehicle
+
+    v = load_vehicle("heli")
+    world = World(v, start={"airborne": True, "alt_m": 10.0}, seed=3)
+    log = _Log()
+    ap = Autopilot(v, "cascaded", home=world.home, flight_log=log)
+    assert "SID_CHAN" in ap.params and ap.sysid_mode == 25
+    for k in range(150):  # 3 s boot (plant frozen): position estimate converges
+        imu, gps = world.sample_sensors(k * 20_000)
+        if gps is not None:
+            ap.on_gps(gps)
+        ap.on_sensor(imu, truth="T")
+    assert len(log.rows) == 150 and log.rows[-1][3] == "T" and log.rows[-1][2] is None
+    ap.arm(True, force=True)
+    ap.params.set("SID_TYPE", 1)
+    ap.params.set("SID_CHAN", 3)
+    assert ap.set_mode(25)[0] == st.MAV_RESULT_ACCEPTED
+    imu, _ = world.sample_sensors(150 * 20_000)
+    ap.on_sensor(imu)
+    assert log.rows[-1][2] == (3, 0.0)
+    assert any(text == "SYSID start ch 3" for _, text in ap.pop_events().messages)
