@@ -1,18 +1,23 @@
 """The SITL plant process: ``python -m sitl --vehicle heli --port 4560``.
 
 Started by ``mavpilot sitl``; runnable alone for a PX4-style simulator
-link (see :mod:`sitl.plant_server`). Exit codes: 0 on SIGTERM/SIGINT or
-end of ``--duration``; 3 when the autopilot closes the link; 2 for bad
-arguments.
+link (see :mod:`sitl.plant_server`). ``--team FILE.json`` (written by
+``mavpilot sitl --count/--team``) serves a whole team from one process on
+one clock: a JSON list of members (``index``, ``vehicle``, ``home``) plus
+``port_base``; member i is sysid i + 1 on port ``port_base + i`` with seed
+``--seed + i``. Exit codes: 0 on SIGTERM/SIGINT or end of ``--duration``;
+3 when an autopilot closes its link; 2 for bad arguments.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 
 from mavpilot.models import VehicleFileError, load_vehicle
+from mavpilot.navigation.geodesy import GeoOrigin
 from mavpilot.process import parse_home
 from sitl.plant_server import SIM_PORT_BASE, AutopilotGone, PlantServer
 from sitl.sensors import SensorConfig
@@ -38,11 +43,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-noise", action="store_true")
     p.add_argument("--free-run", action="store_true", help="do not wait for actuators (no lockstep)")
     p.add_argument("--duration", type=float, default=float("inf"), help="stop after this many sim seconds")
+    p.add_argument("--team", default=None, metavar="FILE.json",
+                   help="serve a team (members and port base, JSON) instead of --vehicle/--port")
     return p
 
 
-def world_from_args(args) -> World:
-    vehicle = load_vehicle(args.vehicle)
+def world_from_args(args, vehicle_name: str | None = None, home: GeoOrigin | None = None,
+                    seed: int | None = None) -> World:
+    """The World the options describe; a team member overrides vehicle, home and seed."""
+    vehicle = load_vehicle(vehicle_name or args.vehicle)
     airborne = vehicle.kind == "fixed_wing" if args.start is None else args.start == "airborne"
     start = {"airborne": airborne}
     if args.alt is not None:
@@ -66,18 +75,33 @@ def world_from_args(args) -> World:
             raise SystemExit(f"sitl: --gps-outage must be T0:T1, got {args.gps_outage!r}")
         sensors["gps_outages_s"] = ((t0, t1),)
     cfg = SensorConfig.noise_free(**sensors) if args.no_noise else SensorConfig.from_dict(sensors)
-    return World(vehicle, start=start, sensors=cfg, wind=wind, seed=args.seed, home=parse_home(args.home))
+    return World(vehicle, start=start, sensors=cfg, wind=wind, seed=args.seed if seed is None else seed,
+                 home=home or parse_home(args.home))
+
+
+def server_from_args(args) -> PlantServer:
+    if args.team:
+        with open(args.team) as f:
+            spec = json.load(f)
+        members, port_base = spec["members"], int(spec["port_base"])
+        worlds = [world_from_args(args, m["vehicle"], GeoOrigin(*m["home"]), args.seed + int(m["index"]))
+                  for m in members]
+        ports = [port_base + int(m["index"]) for m in members]
+        sysids = [int(m["index"]) + 1 for m in members]
+    else:
+        worlds, ports, sysids = [world_from_args(args)], [args.port], None
+    rates = [SENSOR_RATE_HZ[w.vehicle.kind] for w in worlds]
+    return PlantServer(worlds, rates, ports, speedup=args.speedup, lockstep=not args.free_run,
+                       duration_s=args.duration, sysids=sysids)
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        world = world_from_args(args)
-    except (VehicleFileError, ValueError) as exc:
+        server = server_from_args(args)
+    except (VehicleFileError, ValueError, KeyError, OSError) as exc:
         print(f"sitl: error: {exc}", file=sys.stderr)
         return 2
-    server = PlantServer(world, SENSOR_RATE_HZ[world.vehicle.kind], args.port, speedup=args.speedup,
-                         lockstep=not args.free_run, duration_s=args.duration)
 
     def _stop(signum, _frame):
         raise SystemExit(0)
@@ -89,7 +113,7 @@ def main(argv=None) -> int:
         server.accept()
         return server.run()
     except AutopilotGone as exc:
-        print(f"plant: {exc} at t = {server.steps * server.dt_s:.2f} s", file=sys.stderr, flush=True)
+        print(f"plant: {exc} at t = {server.t_us * 1e-6:.2f} s", file=sys.stderr, flush=True)
         return 3
     except OSError as exc:
         print(f"plant: error: {exc}", file=sys.stderr, flush=True)

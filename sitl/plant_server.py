@@ -1,20 +1,28 @@
-"""The SITL plant process: a World behind the PX4 simulator TCP convention.
+"""The SITL plant process: Worlds behind the PX4 simulator TCP convention.
 
-The plant is the TCP server on ``4560 + instance``. The autopilot connects
-and sends a HEARTBEAT; from then on the plant sends, every step, a
-HIL_SENSOR (whose ``time_usec`` is the simulation clock), a HIL_GPS when
-one is due and a HIL_STATE_QUATERNION (truth) at ``truth_rate_hz``.
+Each vehicle's World is served on its own TCP port (``4560 + instance``);
+its autopilot connects and sends a HEARTBEAT; from then on the plant sends,
+every control step, a HIL_GPS when one is due, a HIL_STATE_QUATERNION
+(truth) at ``truth_rate_hz`` and the HIL_SENSOR (whose ``time_usec`` is the
+simulation clock) last, so an autopilot that acts on HIL_SENSOR has already
+read everything else of that step.
 
-Lockstep (the default): after each HIL_SENSOR the plant waits for the
-autopilot's HIL_ACTUATOR_CONTROLS before it advances, so a seed gives the
-same flight at any speed. ``speedup`` paces simulation time to that many
-times wall-clock time (the only wall clock in the simulation, and it only
-ever sleeps: it never changes what is computed); 0 runs flat out.
+One process can serve a whole team on one clock: at each tick every vehicle
+whose step is due (helicopters at 50 Hz, wings at 30 Hz, on one integer
+microsecond clock) gets its sensor sample; the tick ends when each of them
+answered. Lockstep (the default): a vehicle's world advances only on its
+own HIL_ACTUATOR_CONTROLS, so a seed gives the same flight at any speed and
+in any order of arrival (worlds share nothing). Each world is stepped as
+soon as its answer arrives and its next sensor frame is packed at once, so
+the plant's work overlaps the autopilots'. ``speedup`` paces simulation
+time to that many times wall-clock time (the only wall clock here, and it
+only ever sleeps: it never changes what is computed); 0 runs flat out.
 """
 
 from __future__ import annotations
 
 import math
+import select
 import socket
 import sys
 import time
@@ -26,10 +34,11 @@ from sitl.truth import TruthState
 from sitl.world import World
 
 SIM_PORT_BASE = 4560
+_SIM_COMPID = 51  # any non-autopilot component id: the plant is not the vehicle
 
 
 class AutopilotGone(Exception):
-    """The autopilot closed the simulator connection."""
+    """An autopilot closed its simulator connection."""
 
 
 def truth_to_msg(t: TruthState, home) -> mavlink2.MAVLink_hil_state_quaternion_message:
@@ -37,121 +46,236 @@ def truth_to_msg(t: TruthState, home) -> mavlink2.MAVLink_hil_state_quaternion_m
 
     lat, lon, alt = ned_to_lla(t.pos_ned_m, home)
     q = [float(x) for x in t.quat_wxyz]
-    w = t.rate_body_rad_s
-    v = t.vel_ned_m_s
-    a_mg = [int(round(x / 9.80665 * 1000.0)) for x in t.accel_body_m_s2]
+    w = t.rate_body_rad_s.tolist()
+    v = t.vel_ned_m_s.tolist()
+    a_mg = [int(round(x / 9.80665 * 1000.0)) for x in t.accel_body_m_s2.tolist()]
     air_cm_s = int(round(t.airspeed_m_s * 100.0)) if math.isfinite(t.airspeed_m_s) else 0
     return mavlink2.MAVLink_hil_state_quaternion_message(
-        int(t.timestamp_us), q, float(w[0]), float(w[1]), float(w[2]),
+        int(t.timestamp_us), q, w[0], w[1], w[2],
         int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
         int(round(v[0] * 100)), int(round(v[1] * 100)), int(round(v[2] * 100)),
         air_cm_s, air_cm_s, *a_mg)
 
 
-class PlantServer:
-    """Serve one World to one autopilot over TCP. See the module docstring."""
+class VehicleEndpoint:
+    """One World, its simulator port, and its frame codec."""
 
-    def __init__(self, world: World, sensor_rate_hz: float, port: int, host: str = "127.0.0.1",
-                 speedup: float = 1.0, truth_rate_hz: float = 10.0, lockstep: bool = True,
-                 duration_s: float = math.inf, log=sys.stderr) -> None:
-        self.world = world
+    def __init__(self, world: World, sensor_rate_hz: float, port: int, host: str, sysid: int,
+                 truth_rate_hz: float) -> None:
+        if not (math.isfinite(sensor_rate_hz) and sensor_rate_hz > 0):
+            raise ValueError(f"sensor_rate_hz must be > 0, got {sensor_rate_hz!r}")
+        self.world, self.port, self.host, self.sysid = world, port, host, sysid
         self.dt_s = 1.0 / sensor_rate_hz
         self.dt_us = int(round(self.dt_s * 1e6))
         self.truth_every = max(1, int(round(sensor_rate_hz / truth_rate_hz)))
-        self.host, self.port = host, port
-        self.speedup = speedup
-        self.lockstep = lockstep
-        self.duration_s = duration_s
-        self.log = log
-        self._mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=51)  # 51: MAV_COMP_ID_SIM? (any non-autopilot id)
-        self._parser = mavlink2.MAVLink(None)
-        self._sock: socket.socket | None = None
-        self._listener: socket.socket | None = None
-        self._n_act = len(world.vehicle.section("actuators", "names"))
-        self.steps = 0
-        self._idle = [0.0] * self._n_act
+        self.n_act = len(world.vehicle.section("actuators", "names"))
+        self.idle = [0.0] * self.n_act
+        self.writer = hil.FrameWriter(sysid, _SIM_COMPID)
+        self.reader = hil.FrameReader()
+        self.sock: socket.socket | None = None
+        self.listener: socket.socket | None = None
+        self.k = 0  # steps done
+        self.frame = b""  # the packed messages of step k, ready to send
+        self.controls = None  # latest actuator fields (free-run)
+
+    @property
+    def next_t_us(self) -> int:
+        return self.k * self.dt_us
 
     def listen(self) -> None:
         ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         ls.bind((self.host, self.port))
         ls.listen(1)
-        self._listener = ls
-        print(f"plant: {self.world.vehicle.name} simulator listening on tcp:{self.host}:{self.port}",
-              file=self.log, flush=True)
+        self.listener = ls
 
-    def accept(self) -> None:
-        sock, peer = self._listener.accept()
+    def accept(self) -> tuple:
+        sock, peer = self.listener.accept()
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._sock = sock
-        print(f"plant: autopilot connected from {peer[0]}:{peer[1]}", file=self.log, flush=True)
+        self.sock = sock
         # PX4 convention: the autopilot speaks first (a HEARTBEAT).
-        self._wait_for(lambda m: m.get_type() == "HEARTBEAT")
+        while not any(mid == mavlink2.MAVLINK_MSG_ID_HEARTBEAT for mid, _ in self._recv()):
+            pass
+        self.pack()
+        return peer
 
     def _recv(self) -> list:
-        data = self._sock.recv(65536)
-        if not data:
-            raise AutopilotGone("autopilot closed the simulator connection")
-        return self._parser.parse_buffer(data) or []
-
-    def _wait_for(self, pred):
-        while True:
-            for m in self._recv():
-                if pred(m):
-                    return m
-
-    def _send(self, msg) -> None:
-        self._sock.sendall(msg.pack(self._mav))
-
-    def run(self) -> int:
-        """Step until ``duration_s`` of simulation time (forever by default)."""
-        world = self.world
-        controls = None
-        wall0 = time.monotonic()
-        k = 0
-        while k * self.dt_s < self.duration_s:
-            t_us = k * self.dt_us
-            imu, gps = world.sample_sensors(t_us)
-            out = [hil.sensor_to_msg(imu)]
-            if gps is not None:
-                out.append(hil.gps_to_msg(gps))
-            if k % self.truth_every == 0:
-                out.append(truth_to_msg(world.truth, world.home))
-            self._sock.sendall(b"".join(m.pack(self._mav) for m in out))
-            if self.lockstep:
-                msg = self._wait_for(lambda m: m.get_type() == "HIL_ACTUATOR_CONTROLS")
-                controls = hil.msg_to_actuators(msg, self._n_act)
-            else:
-                controls = self._latest_controls(controls)
-            if controls is not None:
-                world.step(controls.controls, controls.armed, self.dt_s)
-            else:  # free-running and nothing heard yet: servos at trim, disarmed
-                world.step(self._idle, False, self.dt_s)
-            k += 1
-            self.steps = k
-            if self.speedup > 0:
-                ahead_s = k * self.dt_s / self.speedup - (time.monotonic() - wall0)
-                if ahead_s > 0:
-                    time.sleep(ahead_s)
-        return 0
-
-    def _latest_controls(self, previous):
-        self._sock.setblocking(False)
-        latest = previous
         try:
-            for m in self._recv():
-                if m.get_type() == "HIL_ACTUATOR_CONTROLS":
-                    latest = hil.msg_to_actuators(m, self._n_act)
-        except BlockingIOError:
-            pass
-        finally:
-            self._sock.setblocking(True)
-        return latest
+            data = self.sock.recv(65536)
+        except ConnectionError:
+            data = b""
+        if not data:
+            raise AutopilotGone(f"autopilot of sysid {self.sysid} (tcp:{self.host}:{self.port}) "
+                                f"closed the simulator connection")
+        return self.reader.feed(data)
+
+    def pack(self) -> None:
+        """Sample the sensors at step ``k`` and pack its frames (sensor last)."""
+        world, k, w = self.world, self.k, self.writer
+        imu, gps = world.sample_sensors(k * self.dt_us)
+        parts = []
+        if gps is not None:
+            parts.append(hil.gps_frame(w, gps))
+        if k % self.truth_every == 0:
+            parts.append(w.message(truth_to_msg(world.truth, world.home)))
+        parts.append(w.sensor(imu))
+        self.frame = b"".join(parts)
+
+    def send(self) -> None:
+        self.sock.sendall(self.frame)
+
+    def actuators(self) -> list:
+        """HIL_ACTUATOR_CONTROLS messages in what the socket has now (blocks until data arrives)."""
+        return [m for mid, m in self._recv() if mid == hil.HIL_ACTUATOR_CONTROLS_ID]
+
+    def step(self, msg) -> None:
+        """Advance the world one step with ``msg`` (HIL_ACTUATOR_CONTROLS) or idle, then pack."""
+        if msg is None:  # free-running and nothing heard yet: servos at trim, disarmed
+            self.world.step(self.idle, False, self.dt_s)
+        else:
+            self.world.step(msg.controls[:self.n_act], bool(msg.mode & hil.ARMED_FLAG), self.dt_s)
+        self.k += 1
+        self.pack()
 
     def close(self) -> None:
-        for s in (self._sock, self._listener):
+        for s in (self.sock, self.listener):
             if s is not None:
                 try:
                     s.close()
                 except OSError:
                     pass
+
+
+class PlantServer:
+    """Serve one World (or a team of Worlds) to autopilots over TCP. See the module docstring.
+
+    Parameters
+    ----------
+    worlds : World or list of World
+        One per vehicle; vehicle ``i`` has sysid ``sysids[i]`` (default ``i + 1``).
+    sensor_rate_hz : float or list of float
+        Control-step (= HIL_SENSOR) rate per vehicle.
+    ports : int or list of int
+        TCP port per vehicle.
+    speedup : float
+        Times real time; 0 = as fast as possible.
+    lockstep : bool
+        Wait for each step's actuator answer (default); False free-runs with
+        the latest answer heard.
+    duration_s : float
+        Stop after this much simulation time.
+    """
+
+    def __init__(self, worlds, sensor_rate_hz, ports, host: str = "127.0.0.1", speedup: float = 1.0,
+                 truth_rate_hz: float = 10.0, lockstep: bool = True, duration_s: float = math.inf,
+                 log=sys.stderr, sysids: list[int] | None = None) -> None:
+        worlds = [worlds] if isinstance(worlds, World) else list(worlds)
+        n = len(worlds)
+        rates = [sensor_rate_hz] * n if isinstance(sensor_rate_hz, (int, float)) else list(sensor_rate_hz)
+        ports = [ports] if isinstance(ports, int) else list(ports)
+        sysids = list(sysids) if sysids is not None else list(range(1, n + 1))
+        if not (n and len(rates) == len(ports) == len(sysids) == n):
+            raise ValueError(f"need one rate, port and sysid per world: {n} worlds, {len(rates)} rates, "
+                             f"{len(ports)} ports, {len(sysids)} sysids")
+        if not (math.isfinite(speedup) and speedup >= 0):
+            raise ValueError(f"speedup must be >= 0 (0 = flat out), got {speedup!r}")
+        self.vehicles = [VehicleEndpoint(w, r, p, host, s, truth_rate_hz)
+                         for w, r, p, s in zip(worlds, rates, ports, sysids)]
+        self.speedup, self.lockstep, self.duration_s, self.log = speedup, lockstep, duration_s, log
+        self.t_us = 0
+        self.ticks = 0
+
+    @property
+    def world(self) -> World:
+        return self.vehicles[0].world
+
+    def listen(self) -> None:
+        for v in self.vehicles:
+            v.listen()
+            print(f"plant: {v.world.vehicle.name} (sysid {v.sysid}) simulator listening on "
+                  f"tcp:{v.host}:{v.port}", file=self.log, flush=True)
+
+    def accept(self) -> None:
+        """Accept every vehicle's autopilot, in whatever order they connect."""
+        waiting = {v.listener.fileno(): v for v in self.vehicles}
+        while waiting:
+            ready, _, _ = select.select(list(waiting), [], [])
+            for fd in ready:
+                v = waiting.pop(fd)
+                peer = v.accept()
+                print(f"plant: autopilot of sysid {v.sysid} connected from {peer[0]}:{peer[1]}",
+                      file=self.log, flush=True)
+
+    def run(self) -> int:
+        """Step until ``duration_s`` of simulation time (forever by default)."""
+        vehicles = self.vehicles
+        by_fd = {v.sock.fileno(): v for v in vehicles}
+        poller = select.epoll() if hasattr(select, "epoll") else None
+        if poller is not None:
+            for fd in by_fd:
+                poller.register(fd, select.EPOLLIN)
+        wall0 = time.monotonic()
+        try:
+            while True:
+                t_us = min(v.next_t_us for v in vehicles)
+                if t_us * 1e-6 >= self.duration_s:
+                    return 0
+                self.t_us = t_us
+                due = [v for v in vehicles if v.next_t_us == t_us]
+                for v in due:
+                    v.send()
+                if self.lockstep:
+                    self._await(due, by_fd, poller)
+                else:
+                    self._free_run(due, by_fd)
+                self.ticks += 1
+                if self.speedup > 0:
+                    ahead_s = min(v.next_t_us for v in vehicles) * 1e-6 / self.speedup - (time.monotonic() - wall0)
+                    if ahead_s > 0:
+                        time.sleep(ahead_s)
+        finally:
+            if poller is not None:
+                poller.close()
+
+    def _await(self, due: list, by_fd: dict, poller) -> None:
+        if len(due) == 1:  # one vehicle due: a plain blocking read is the cheapest wait
+            v = due[0]
+            while True:
+                acts = v.actuators()
+                if acts:
+                    v.step(acts[-1])
+                    return
+        pending = {v.sock.fileno() for v in due}
+        while pending:
+            if poller is not None:
+                ready = [fd for fd, _ in poller.poll()]
+            else:
+                ready, _, _ = select.select(list(pending), [], [])
+            for fd in ready:
+                v = by_fd[fd]
+                acts = v.actuators()
+                if acts and fd in pending:
+                    pending.discard(fd)
+                    v.step(acts[-1])
+
+    def _free_run(self, due: list, by_fd: dict) -> None:
+        ready, _, _ = select.select(list(by_fd), [], [], 0)
+        for fd in ready:
+            acts = by_fd[fd].actuators()
+            if acts:
+                by_fd[fd].controls = acts[-1]
+        for v in due:
+            v.step(v.controls)
+
+    @property
+    def steps(self) -> int:
+        """Steps done by the first vehicle (its clock in steps)."""
+        return self.vehicles[0].k
+
+    @property
+    def dt_s(self) -> float:
+        return self.vehicles[0].dt_s
+
+    def close(self) -> None:
+        for v in self.vehicles:
+            v.close()

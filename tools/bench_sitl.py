@@ -5,7 +5,10 @@
    pymavlink ground station attached that reads every message, and measure
    simulated seconds per wall second from the vehicle's ``time_boot_ms``
    over ``--seconds`` of wall time. Median of ``--runs`` runs; the target
-   is 100x for the helicopter at its full 50 Hz control rate.
+   is 100x for the helicopter at its full 50 Hz control rate. Also prints
+   each process's CPU time per control step (from /proc, over the same
+   window): unlike the speed, it hardly depends on what else the machine
+   is running, so it is the number to compare between versions.
 2. At 1x, send ``--commands`` COMMAND_LONGs (REQUEST_MESSAGE for
    AUTOPILOT_VERSION, which every autopilot answers) and print the
    command-to-ACK latency percentiles in wall milliseconds.
@@ -37,11 +40,31 @@ def _connect(s):
     return m
 
 
-def speed_run(vehicle: str, seconds: float, log_dir: Path) -> float:
-    """Simulated s per wall s, with a ground station reading everything and heartbeating."""
+STEP_S = {"heli": 1 / 50, "elevon": 1 / 30}
+
+
+def _cpu_s(pids: list[int]) -> dict[int, float]:
+    """User + system CPU seconds of each pid so far (Linux /proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            out[pid] = (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            out[pid] = float("nan")
+    return out
+
+
+def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[str, float]]:
+    """(simulated s per wall s, {process: CPU us per control step}), with a ground station
+    reading everything and heartbeating."""
     s = start_sitl(vehicle, log_dir, speedup=0)
     try:
         m = _connect(s)
+        names = {pid: ("plant" if " sitl " in f" {cmd} " or "-m sitl" in cmd else "autopilot")
+                 for pid, cmd in s.child_commands().items()}
+        cpu0 = None
         t_first = None
         wall0 = time.monotonic()
         next_hb = wall0
@@ -59,8 +82,12 @@ def speed_run(vehicle: str, seconds: float, log_dir: Path) -> float:
                 boot_ms = msg.time_boot_ms
                 if t_first is None:
                     t_first = (boot_ms, time.monotonic())
+                    cpu0 = _cpu_s(list(names))
         wall = time.monotonic() - t_first[1]
-        return (boot_ms - t_first[0]) / 1000.0 / wall
+        cpu1 = _cpu_s(list(names))
+        steps = max(1.0, (boot_ms - t_first[0]) / 1000.0 / STEP_S.get(vehicle, 1 / 50))
+        per_step = {names[p]: (cpu1[p] - cpu0[p]) / steps * 1e6 for p in names}
+        return (boot_ms - t_first[0]) / 1000.0 / wall, per_step
     finally:
         s.stop()
 
@@ -100,10 +127,18 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     log_dir = Path(tempfile.mkdtemp(prefix="bench_sitl_"))
     print("lockstep speed with a ground station attached (simulated s per wall s)")
+    print(f"  ({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} before the runs)")
     for vehicle in args.vehicles.split(","):
-        ratios = [speed_run(vehicle, args.seconds, log_dir) for _ in range(args.runs)]
+        results = [speed_run(vehicle, args.seconds, log_dir) for _ in range(args.runs)]
+        ratios = [r for r, _ in results]
         runs = ", ".join(f"{r:.1f}" for r in ratios)
-        print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}")
+        cpu = {k: statistics.median(c[k] for _, c in results if k in c) for k in ("plant", "autopilot")
+               if any(k in c for _, c in results)}
+        cpu_txt = ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
+        print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}   "
+              f"CPU us/step (median): {cpu_txt}")
+    if args.commands <= 0:
+        return 0
     print("\ncommand-to-ACK latency at 1x (wall ms)")
     for vehicle in args.vehicles.split(","):
         lat = latency_run(vehicle, args.commands, log_dir)

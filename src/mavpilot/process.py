@@ -4,7 +4,8 @@ Connects to the plant (a SITL simulator over TCP, PX4 convention), opens
 the ground-station links, and runs one control tick per HIL_SENSOR: the
 sensor sample's ``time_usec`` is the only clock. After each tick it answers
 HIL_ACTUATOR_CONTROLS at once (lockstep latency first), then serves the
-ground stations for that tick.
+ground stations for that tick. The loop is the autopilot host's
+(:mod:`mavpilot.autopilot_host`) with one vehicle.
 
 Exit codes: 0 on SIGTERM/SIGINT; 3 when the plant closes the simulator
 link (reported on stderr with the simulation time); 2 for bad arguments.
@@ -16,26 +17,17 @@ import signal
 import socket
 import sys
 import time
-from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavpilot.autopilot import Autopilot
+from mavpilot.autopilot_host import EXIT_PLANT_GONE, HostedVehicle, PlantGone, run_host
 from mavpilot.cli import CliError
-from mavpilot.mavlink import hil
-from mavpilot.mavlink.gcs import GcsInterface
-from mavpilot.mavlink.links import open_link
-from mavpilot.mavlink.router import Router
-from mavpilot.mavlink.tlog import TlogWriter
 from mavpilot.models import load_vehicle
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
 from mavpilot.params import ParamStore
 
-EXIT_PLANT_GONE = 3
-
-
-class PlantGone(Exception):
-    """The simulator link closed."""
+__all__ = ["EXIT_PLANT_GONE", "PlantGone", "SimLink", "main", "parse_home"]
 
 
 def parse_home(text: str | None) -> GeoOrigin:
@@ -89,28 +81,6 @@ class SimLink:
         self.sock.close()
 
 
-def _open_links(args, router: Router, sysid: int, clock) -> list[TlogWriter]:
-    outs = list(args.out)
-    if args.serial:
-        outs.append(f"serial:{args.serial}:{args.baud}")
-    tlogs: list[TlogWriter] = []
-    tlog_dir = Path(args.tlog_dir) if args.tlog_dir else None
-    if tlog_dir:
-        tlog_dir.mkdir(parents=True, exist_ok=True)
-    for i, address in enumerate(outs):
-        tlog = None
-        if tlog_dir:
-            tlog = TlogWriter(tlog_dir / f"link{i}_{address.replace(':', '_').replace('/', '_')}.tlog", clock)
-            tlogs.append(tlog)
-        try:
-            link = open_link(address, source_system=sysid, source_component=1,
-                             signing=args.signing_key, tlog=tlog)
-        except (ValueError, OSError) as exc:
-            raise CliError(f"cannot open link {address!r}: {exc}") from None
-        router.add_link(link)
-    return tlogs
-
-
 def main(args) -> int:
     vehicle = load_vehicle(args.vehicle)
     home = parse_home(args.home)
@@ -124,11 +94,11 @@ def main(args) -> int:
         if ignored:
             print(f"autopilot: {args.params}: ignored {', '.join(ignored)}", file=sys.stderr)
     sysid = args.sysid
-    router = Router(sysid, 1)
-    clock = lambda: ap.state.timestamp_us if ap.state is not None else 0  # noqa: E731
-    tlogs = _open_links(args, router, sysid, clock)
-    gcs = GcsInterface(ap, router, sysid)
+    outs = list(args.out)
+    if args.serial:
+        outs.append(f"serial:{args.serial}:{args.baud}")
     sim = SimLink(args.sim, sysid)
+    v = HostedVehicle(ap, sim, outs, sysid, args.tlog_dir, args.signing_key)
 
     def _stop(signum, _frame):
         raise SystemExit(0)
@@ -138,25 +108,11 @@ def main(args) -> int:
     print(f"autopilot: {vehicle.name} ({ap.law_name}) sysid {sysid}, plant {args.sim}", file=sys.stderr, flush=True)
     code = 0
     try:
-        sim.send(gcs.telemetry.heartbeat())
-        while True:
-            for msg in sim.recv():
-                kind = msg.get_type()
-                if kind == "HIL_SENSOR":
-                    controls = ap.on_sensor(hil.msg_to_sensor(msg))
-                    sim.send(hil.actuators_to_msg(controls))
-                    gcs.tick(controls.timestamp_us)
-                elif kind == "HIL_GPS":
-                    ap.on_gps(hil.msg_to_gps(msg))
-                elif kind == "HIL_STATE_QUATERNION":
-                    gcs.telemetry.truth = msg
+        run_host([v])
     except PlantGone as exc:
         t_s = ap.state.timestamp_us * 1e-6 if ap.state is not None else 0.0
         print(f"autopilot: {exc} at t = {t_s:.2f} s", file=sys.stderr, flush=True)
         code = EXIT_PLANT_GONE
     finally:
-        for t in tlogs:
-            t.close()
-        router.close()
-        sim.close()
+        v.close()
     return code

@@ -1,5 +1,12 @@
 """``mavpilot sitl``: start a plant process and an autopilot process, supervise both.
 
+With ``--count N`` or ``--team FILE`` it starts a team instead: ONE plant
+process stepping every vehicle on one lockstep clock, and a few autopilot
+host processes (about one per core, :mod:`mavpilot.autopilot_host`), each
+running several complete autopilots. Member i is sysid i + 1 at instance
+``--instance + i``, so each gets the per-instance ports below, and all of
+them send to the one ground-station port 14550.
+
 Ports follow what ArduPilot and PX4 SITL users expect, offset per instance:
 
 - simulator link: TCP 4560 + instance (the plant is the server, PX4 style)
@@ -15,10 +22,12 @@ reports why. Ctrl-C / SIGTERM stop both (by PID) and exit 0.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -44,6 +53,9 @@ def instance_ports(instance: int, extra_outs: list[str] | None = None, default_o
         outs += [f"udpout:127.0.0.1:{GCS_UDP_PORT}", f"udpout:127.0.0.1:{API_UDP_PORT_BASE + instance}"]
     outs += list(extra_outs or [])
     return InstancePorts(SIM_PORT_BASE + instance, TCP_PORT_BASE + 10 * instance, outs)
+
+
+EXIT_PEER_GONE = 3  # a child's exit code when the process on the other end of its link went away
 
 
 class _Child:
@@ -108,7 +120,7 @@ def autopilot_argv(args, instance: int, ports: InstancePorts) -> list[str]:
     return argv
 
 
-def main(args) -> int:
+def _main_single(args) -> int:
     ports = instance_ports(args.instance, args.out, default_outs=not args.no_default_outs)
     plant = _Child("plant", plant_argv(args, args.instance, ports.sim_port), echo=args.verbose)
     time.sleep(0.3)  # let the plant bind before the autopilot connects (it retries anyway)
@@ -121,30 +133,131 @@ def main(args) -> int:
           f"--master=udpin:0.0.0.0:{GCS_UDP_PORT}), udp 127.0.0.1:{API_UDP_PORT_BASE + args.instance} "
           f"(MAVSDK udpin://0.0.0.0:{API_UDP_PORT_BASE + args.instance}), "
           f"tcp 127.0.0.1:{ports.tcp_port}", flush=True)
+    return supervise(children)
+
+
+def _describe_exit(rc: int) -> str:
+    if rc < 0:
+        try:
+            return f"was killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            return f"was killed by signal {-rc}"
+    return f"exited with code {rc}"
+
+
+def supervise(children: list[_Child], settle_s: float = 0.5) -> int:
+    """Wait until a signal (-> 0) or a child's exit (-> non-zero), then stop every child by PID.
+
+    When a child dies the others usually follow (their link closed, exit
+    code 3); after ``settle_s`` every dead child is reported with the last
+    line it printed, the root cause (not a "peer gone" exit) first.
+    """
     stopping = {"signal": None}
 
     def _on_signal(signum, _frame):
         stopping["signal"] = signum
 
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code = 0
     try:
         while stopping["signal"] is None:
-            dead = [c for c in children if c.proc.poll() is not None]
-            if dead:
-                c = dead[0]
-                rc = c.proc.returncode
-                reason = next((line for line in reversed(c.tail) if line.strip()), "no output")
-                print(f"mavpilot sitl: {c.name} exited with code {rc}: {reason}", file=sys.stderr, flush=True)
-                code = rc if rc not in (0, None) else 1
+            if any(c.proc.poll() is not None for c in children):
+                time.sleep(settle_s)
+                dead = [c for c in children if c.proc.poll() is not None]
+                dead.sort(key=lambda c: c.proc.returncode == EXIT_PEER_GONE)
+                for c in dead:
+                    c._thread.join(timeout=1.0)  # the last lines it printed
+                    reason = next((line for line in reversed(c.tail) if line.strip()), "no output")
+                    print(f"mavpilot sitl: {c.name} (pid {c.proc.pid}) {_describe_exit(c.proc.returncode)}: "
+                          f"{reason}", file=sys.stderr, flush=True)
+                rc = dead[0].proc.returncode
+                code = rc if rc and rc > 0 else 1
                 break
             time.sleep(0.1)
     finally:
         for c in reversed(children):
             c.stop()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     if stopping["signal"] is not None:
         print("mavpilot sitl: stopped", flush=True)
     return code
+
+
+def main(args) -> int:
+    if getattr(args, "team", None) or getattr(args, "count", 1) != 1:
+        return _main_team(args)
+    return _main_single(args)
+
+
+def _member_outs(args, instance: int) -> list[str]:
+    ports = instance_ports(instance, args.out, default_outs=not args.no_default_outs)
+    return [f"tcpin:0.0.0.0:{ports.tcp_port}"] + ports.outs
+
+
+def _team(args):
+    from mavpilot.cli import CliError
+    from mavpilot.process import parse_home
+    from mavpilot.sitl_team import TeamError, line_team, load_team
+
+    home = parse_home(args.home)
+    try:
+        if args.team:
+            return load_team(args.team, home)
+        return line_team(args.count, args.vehicle, args.law, home, args.spacing)
+    except TeamError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _main_team(args) -> int:
+    from mavpilot.cli import CliError
+    from mavpilot.sitl_team import split_hosts
+
+    members = _team(args)
+    n = len(members)
+    n_hosts = args.hosts if args.hosts else min(n, os.cpu_count() or 1)
+    if n_hosts < 1:
+        raise CliError(f"--hosts must be >= 1, got {n_hosts}")
+    base = args.instance
+    workdir = Path(tempfile.mkdtemp(prefix="mavpilot_team_"))
+    plant_spec = workdir / "plant.json"
+    plant_spec.write_text(json.dumps({"members": [m.to_dict() for m in members],
+                                      "port_base": SIM_PORT_BASE + base}))
+    argv = plant_argv(args, 0, SIM_PORT_BASE + base)
+    argv = argv[:3] + ["--team", str(plant_spec)] + argv[3:]
+    children = [_Child("plant", argv, echo=args.verbose)]
+    time.sleep(0.3)
+    for h, idx in enumerate(split_hosts(n, n_hosts)):
+        spec = {"members": [dict(members[i].to_dict(), sim=f"tcp:127.0.0.1:{SIM_PORT_BASE + base + i}",
+                                 outs=_member_outs(args, base + i)) for i in idx],
+                "params": args.params, "tlog_dir": args.tlog_dir, "signing_key": args.signing_key}
+        path = workdir / f"host{h + 1}.json"
+        path.write_text(json.dumps(spec))
+        ids = f"{idx[0] + 1}" if len(idx) == 1 else f"{idx[0] + 1}-{idx[-1] + 1}"
+        children.append(_Child(f"autopilot host {h + 1} (sysids {ids})",
+                               [sys.executable, "-m", "mavpilot.autopilot_host", "--spec", str(path)],
+                               echo=args.verbose))
+    kinds = ", ".join(f"{sum(m.vehicle == v for m in members)} {v}" for v in dict.fromkeys(m.vehicle for m in members))
+    print(f"mavpilot sitl: team of {n} ({kinds}), sysids 1..{n}, instances {base}..{base + n - 1}, "
+          f"speedup {args.speedup:g}, seed {args.seed} (+ index per vehicle)", flush=True)
+    print(f"  plant pid {children[0].proc.pid}; autopilot hosts: "
+          + ", ".join(f"{c.name} pid {c.proc.pid}" for c in children[1:]), flush=True)
+    shared = ", ".join(_member_outs(args, base)[1 + 2 * (not args.no_default_outs):]
+                       + ([f"udp 127.0.0.1:{GCS_UDP_PORT}"] if not args.no_default_outs else []))
+    api = "" if args.no_default_outs else f", MAVSDK udp {API_UDP_PORT_BASE + base}+i"
+    print(f"  ground stations: {shared or 'none'} carries every vehicle; per vehicle i (sysid i+1): "
+          f"tcp 127.0.0.1:{TCP_PORT_BASE + 10 * base}+10i{api}, simulator tcp {SIM_PORT_BASE + base}+i", flush=True)
+    for m in members[:10]:
+        inst = base + m.index
+        print(f"    sysid {m.sysid:3d} {m.vehicle:7s} tcp:{TCP_PORT_BASE + 10 * inst} "
+              f"home {m.home.lat_deg:.7f},{m.home.lon_deg:.7f}", flush=True)
+    if n > 10:
+        print(f"    ... and {n - 10} more", flush=True)
+    try:
+        return supervise(children)
+    finally:
+        for f in workdir.iterdir():
+            f.unlink()
+        workdir.rmdir()
 
 

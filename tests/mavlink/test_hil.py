@@ -59,3 +59,43 @@ def test_actuator_roundtrip_carries_armed_and_lockstep():
 def test_isa_pressure_decreases_with_altitude():
     assert hil.isa_pressure_hpa(0.0) == pytest.approx(1013.25)
     assert hil.isa_pressure_hpa(1000.0) == pytest.approx(898.7, abs=0.5)
+
+
+# -- the fast frame codec -------------------------------------------------------
+def _sample(airspeed=math.nan):
+    return SensorSample(987654, np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.1, -9.7]),
+                        np.array([0.21, -0.02, 0.43]), 612.5, airspeed)
+
+
+@pytest.mark.parametrize("airspeed", [math.nan, 17.0])
+def test_frame_writer_frames_parse_back_and_keep_one_sequence(airspeed):
+    s = _sample(airspeed)
+    c = ActuatorControls(42, np.array([0.1, -0.2, 0.7, 0.0]), True)
+    g = GpsSample(5000, 3, -35.1, 149.2, 584.5, np.array([1.0, -2.0, 0.3]))
+    w = hil.FrameWriter(7, 51)
+    stream = w.sensor(s) + w.actuators(c) + hil.gps_frame(w, g)
+    msgs = mavlink2.MAVLink(None).parse_buffer(stream)
+    assert [m.get_type() for m in msgs] == ["HIL_SENSOR", "HIL_ACTUATOR_CONTROLS", "HIL_GPS"]
+    assert [m.get_seq() for m in msgs] == [0, 1, 2]
+    assert all(m.get_srcSystem() == 7 and m.get_srcComponent() == 51 for m in msgs)
+
+
+def test_frame_reader_splits_fragments_resyncs_and_decodes_like_pymavlink():
+    w = hil.FrameWriter(1, 1)
+    s, c = _sample(12.0), ActuatorControls(9, np.array([0.25, -0.5, 0.0]), False)
+    hb = mavlink2.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3).pack(mavlink2.MAVLink(None, 1, 1))
+    bad = bytearray(w.sensor(s))
+    bad[12] ^= 0xFF  # corrupt the payload: CRC must reject it
+    stream = b"\x00\x13garbage" + bytes(bad) + w.sensor(s) + hb + w.actuators(c)
+    r = hil.FrameReader()
+    out = []
+    for i in range(0, len(stream), 7):  # arbitrary TCP segmentation
+        out += r.feed(stream[i:i + 7])
+    assert [mid for mid, _ in out] == [hil.HIL_SENSOR_ID, 0, hil.HIL_ACTUATOR_CONTROLS_ID]
+    assert r.crc_errors >= 1
+    got = hil.msg_to_sensor(out[0][1])
+    assert got.timestamp_us == s.timestamp_us and got.airspeed_m_s == pytest.approx(12.0, abs=1e-3)
+    assert np.allclose(got.accel_body_m_s2, s.accel_body_m_s2)
+    assert out[1][1].get_type() == "HEARTBEAT"
+    act = hil.msg_to_actuators(out[2][1], 3)
+    assert act.armed is False and act.controls.tolist() == pytest.approx([0.25, -0.5, 0.0])

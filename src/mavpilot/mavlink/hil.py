@@ -10,6 +10,11 @@ Barometric altitude travels in ``pressure_alt`` (m); ``abs_pressure`` is
 filled from the ISA standard atmosphere so tools that read pressure agree.
 Airspeed travels as ``diff_pressure`` (hPa) = 0.5 rho V^2 at sea-level
 density.
+
+Every frame is packed and parsed by pymavlink (the project's rule: no
+hand-packed MAVLink); :class:`FrameWriter` / :class:`FrameReader` only keep
+one MAVLink object per link for the stream's sequence numbers and parser
+state.
 """
 
 from __future__ import annotations
@@ -87,3 +92,58 @@ def actuators_to_msg(c: ActuatorControls, lockstep: bool = True) -> mavlink2.MAV
 def msg_to_actuators(msg, n: int) -> ActuatorControls:
     return ActuatorControls(int(msg.time_usec), np.array(msg.controls[:n], dtype=float),
                             bool(msg.mode & ARMED_FLAG))
+
+
+# -- stream codec for the simulator link ----------------------------------------
+HIL_SENSOR_ID = mavlink2.MAVLINK_MSG_ID_HIL_SENSOR
+HIL_GPS_ID = mavlink2.MAVLINK_MSG_ID_HIL_GPS
+HIL_ACTUATOR_CONTROLS_ID = mavlink2.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+
+
+class FrameWriter:
+    """Packs the simulator link's messages with one pymavlink MAVLink object (one sequence)."""
+
+    def __init__(self, sysid: int, compid: int) -> None:
+        self.mav = mavlink2.MAVLink(None, srcSystem=int(sysid), srcComponent=int(compid))
+
+    def message(self, msg) -> bytes:
+        """Any pymavlink message object, packed by this link's MAVLink object."""
+        buf = msg.pack(self.mav)
+        # pack() uses the sequence number; MAVLink.send() would advance it and count the packet.
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.mav.total_packets_sent += 1
+        self.mav.total_bytes_sent += len(buf)
+        return buf
+
+    def sensor(self, s: SensorSample) -> bytes:
+        return self.message(sensor_to_msg(s))
+
+    def actuators(self, c: ActuatorControls, lockstep: bool = True) -> bytes:
+        return self.message(actuators_to_msg(c, lockstep))
+
+
+class FrameReader:
+    """Splits a byte stream into pymavlink messages: :meth:`feed` returns ``(msgid, msg)``.
+
+    Frames with a bad CRC or that do not parse are skipped and counted in
+    ``crc_errors``; the parser resynchronises on the next start byte.
+    """
+
+    def __init__(self) -> None:
+        self._mav = mavlink2.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.crc_errors = 0
+
+    def feed(self, data: bytes) -> list:
+        out = []
+        for m in self._mav.parse_buffer(data) or []:
+            if isinstance(m, mavlink2.MAVLink_bad_data):
+                self.crc_errors += 1
+                continue
+            out.append((m.get_msgId(), m))
+        return out
+
+
+def gps_frame(w: FrameWriter, s: GpsSample) -> bytes:
+    """HIL_GPS frame of ``s``."""
+    return w.message(gps_to_msg(s))

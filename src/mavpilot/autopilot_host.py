@@ -1,0 +1,213 @@
+"""Autopilot host: several autopilots in one process, each with its own plant link and sysid.
+
+``mavpilot sitl --count N`` starts about one host per core rather than N
+autopilot processes: each :class:`HostedVehicle` is a complete, separate
+autopilot (its own :class:`~mavpilot.autopilot.Autopilot`, parameter store,
+router, ground-station links and sysid) that shares only the process and
+its event loop. ``mavpilot autopilot`` is the same loop with one vehicle.
+
+The loop waits on every simulator socket at once. When a vehicle's
+HIL_SENSOR arrives it runs that vehicle's control tick and answers
+HIL_ACTUATOR_CONTROLS at once (the plant is waiting on it); the
+ground-station work (:meth:`GcsInterface.tick`) of the vehicles that ticked
+runs afterwards, while the plant steps. Each vehicle's flight depends only
+on its own sensor stream, so the order in which vehicles are served never
+changes a flight.
+
+    python -m mavpilot.autopilot_host --spec host.json
+
+``host.json`` (written by the launcher): ``{"members": [{"index", "vehicle",
+"law", "home": [lat, lon, alt], "sim": "tcp:H:P", "outs": [ADDR, ...]}],
+"params": FILE|null, "tlog_dir": DIR|null, "signing_key": FILE|null}``;
+member ``index`` flies as sysid ``index + 1``. Exit codes: 0 on
+SIGTERM/SIGINT, 3 when the plant closes a simulator link, 2 bad spec.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import select
+import signal
+import sys
+from pathlib import Path
+
+from mavpilot.autopilot import Autopilot
+from mavpilot.cli import CliError
+from mavpilot.mavlink import hil
+from mavpilot.mavlink.gcs import GcsInterface
+from mavpilot.mavlink.links import open_link
+from mavpilot.mavlink.router import Router
+from mavpilot.mavlink.tlog import TlogWriter
+from mavpilot.models import VehicleFileError, load_vehicle
+from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
+from mavpilot.params import ParamError, ParamStore
+
+EXIT_PLANT_GONE = 3
+_TRUTH_ID = 115  # HIL_STATE_QUATERNION
+
+
+class PlantGone(Exception):
+    """A simulator link closed."""
+
+
+def open_links(outs: list[str], router: Router, sysid: int, clock, tlog_dir: str | None = None,
+               signing_key: str | None = None, tag: str = "") -> list[TlogWriter]:
+    """Open each ground-station address on ``router``; returns the tlog writers to close."""
+    tlogs: list[TlogWriter] = []
+    tdir = Path(tlog_dir) if tlog_dir else None
+    if tdir:
+        tdir.mkdir(parents=True, exist_ok=True)
+    for i, address in enumerate(outs):
+        tlog = None
+        if tdir:
+            name = f"{tag}link{i}_{address.replace(':', '_').replace('/', '_')}.tlog"
+            tlog = TlogWriter(tdir / name, clock)
+            tlogs.append(tlog)
+        try:
+            link = open_link(address, source_system=sysid, source_component=1, signing=signing_key, tlog=tlog)
+        except (ValueError, OSError) as exc:
+            raise CliError(f"cannot open link {address!r}: {exc}") from None
+        router.add_link(link)
+    return tlogs
+
+
+class HostedVehicle:
+    """One autopilot, its ground-station interface and its simulator link.
+
+    Parameters
+    ----------
+    autopilot : Autopilot
+    sim : SimLink-like
+        Has ``sock`` (a connected, blocking TCP socket) and ``address``.
+    outs : list of str
+        Ground-station link addresses.
+    sysid : int
+    """
+
+    def __init__(self, autopilot: Autopilot, sim, outs: list[str], sysid: int,
+                 tlog_dir: str | None = None, signing_key: str | None = None, tag: str = "") -> None:
+        self.ap, self.sim, self.sysid = autopilot, sim, sysid
+        self.router = Router(sysid, 1)
+        self.tlogs = open_links(outs, self.router, sysid, self.now_us, tlog_dir, signing_key, tag)
+        self.gcs = GcsInterface(autopilot, self.router, sysid)
+        self.sock = sim.sock
+        self.writer = hil.FrameWriter(sysid, 1)
+        self.reader = hil.FrameReader()
+        self.t_us = 0
+
+    def now_us(self) -> int:
+        return self.ap.state.timestamp_us if self.ap.state is not None else 0
+
+    def hello(self) -> None:
+        """PX4 convention: the autopilot speaks first, with a HEARTBEAT."""
+        self.sock.sendall(self.writer.message(self.gcs.telemetry.heartbeat()))
+
+    def serve(self) -> bool:
+        """Read the simulator socket once and act on it; True if a control tick ran."""
+        try:
+            data = self.sock.recv(65536)
+        except ConnectionError:
+            data = b""
+        if not data:
+            raise PlantGone(f"sysid {self.sysid}: the plant closed the simulator link {self.sim.address}")
+        ticked = False
+        ap = self.ap
+        for mid, f in self.reader.feed(data):
+            if mid == hil.HIL_SENSOR_ID:
+                controls = ap.on_sensor(hil.msg_to_sensor(f))
+                self.sock.sendall(self.writer.actuators(controls))
+                self.t_us = controls.timestamp_us
+                ticked = True
+            elif mid == hil.HIL_GPS_ID:
+                ap.on_gps(hil.msg_to_gps(f))
+            elif mid == _TRUTH_ID:
+                self.gcs.telemetry.truth = f
+        return ticked
+
+    def close(self) -> None:
+        for t in self.tlogs:
+            t.close()
+        self.router.close()
+        self.sim.close()
+
+
+def run_host(vehicles: list[HostedVehicle]) -> None:
+    """Serve ``vehicles`` until a simulator link closes (PlantGone) or a signal stops the process."""
+    for v in vehicles:
+        v.hello()
+    if len(vehicles) == 1:  # one link: a blocking read is the cheapest wait
+        v = vehicles[0]
+        while True:
+            if v.serve():
+                v.gcs.tick(v.t_us)
+    by_fd = {v.sock.fileno(): v for v in vehicles}
+    poller = select.epoll()
+    try:
+        for fd in by_fd:
+            poller.register(fd, select.EPOLLIN)
+        while True:
+            ticked = [v for v in (by_fd[fd] for fd, _ in poller.poll()) if v.serve()]
+            for v in ticked:
+                v.gcs.tick(v.t_us)
+    finally:
+        poller.close()
+
+
+def build_vehicle(member: dict, params_file: str | None, tlog_dir: str | None, signing_key: str | None,
+                  sim_factory) -> HostedVehicle:
+    """A HostedVehicle from one spec member (see the module docstring)."""
+    vehicle = load_vehicle(member["vehicle"])
+    home = GeoOrigin(*member["home"]) if member.get("home") else DEFAULT_HOME
+    sysid = int(member["index"]) + 1
+    params = ParamStore()
+    try:
+        ap = Autopilot(vehicle, member.get("law"), params, home)
+    except ValueError as exc:
+        raise CliError(f"sysid {sysid}: {exc}") from None
+    if params_file:
+        params.load(params_file, strict=False)
+    sim = sim_factory(member["sim"], sysid)
+    tag = f"sysid{sysid}_"
+    return HostedVehicle(ap, sim, list(member.get("outs", [])), sysid, tlog_dir, signing_key, tag)
+
+
+def main(argv=None) -> int:
+    from mavpilot.process import SimLink
+
+    p = argparse.ArgumentParser(prog="python -m mavpilot.autopilot_host", description=__doc__.splitlines()[0])
+    p.add_argument("--spec", required=True, metavar="FILE.json")
+    args = p.parse_args(argv)
+    vehicles: list[HostedVehicle] = []
+
+    def _stop(signum, _frame):
+        raise SystemExit(0)
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    try:
+        spec = json.loads(Path(args.spec).read_text())
+        for m in spec["members"]:
+            vehicles.append(build_vehicle(m, spec.get("params"), spec.get("tlog_dir"), spec.get("signing_key"),
+                                          lambda addr, sysid: SimLink(addr, sysid, connect_attempts=600)))
+    except (CliError, VehicleFileError, ParamError, KeyError, OSError, ValueError) as exc:
+        print(f"autopilot host: error: {exc}", file=sys.stderr, flush=True)
+        for v in vehicles:
+            v.close()
+        return 2
+    ids = ", ".join(str(v.sysid) for v in vehicles)
+    print(f"autopilot host: sysids {ids} ({len(vehicles)} vehicles)", file=sys.stderr, flush=True)
+    try:
+        run_host(vehicles)
+    except PlantGone as exc:
+        t_s = max(v.t_us for v in vehicles) * 1e-6
+        print(f"autopilot host: {exc} at t = {t_s:.2f} s", file=sys.stderr, flush=True)
+        return EXIT_PLANT_GONE
+    finally:
+        for v in vehicles:
+            v.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""The plant server: one clock for a mixed team, lockstep determinism, and a vanished autopilot."""
+
+import socket
+import threading
+
+import numpy as np
+import pytest
+
+from mavpilot.mavlink import hil
+from mavpilot.models import load_vehicle
+from mavpilot.sitl_harness import free_instance
+from mavpilot.topics import ActuatorControls
+from sitl.plant_server import AutopilotGone, PlantServer
+from sitl.world import World
+
+
+def _server(duration_s: float, seed: int = 3):
+    base = 4560 + free_instance(count=2)
+    worlds = [World(load_vehicle("heli"), seed=seed), World(load_vehicle("elevon"), start={"airborne": True}, seed=seed + 1)]
+    srv = PlantServer(worlds, [50.0, 30.0], [base, base + 1], speedup=0, duration_s=duration_s)
+    srv.listen()
+    return srv, base
+
+
+class _FakeAutopilot:
+    """Answers every HIL_SENSOR with fixed controls; records what it received."""
+
+    def __init__(self, port: int, sysid: int, n_act: int) -> None:
+        self.sock = socket.create_connection(("127.0.0.1", port))
+        self.w, self.r = hil.FrameWriter(sysid, 1), hil.FrameReader()
+        self.n_act = n_act
+        self.sensors, self.gps, self.truth = [], 0, 0
+        from pymavlink.dialects.v20 import ardupilotmega as m
+        self.sock.sendall(self.w.message(m.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3)))
+
+    def serve(self, stop_after: int | None = None) -> None:
+        while stop_after is None or len(self.sensors) < stop_after:
+            data = self.sock.recv(65536)
+            if not data:
+                return
+            for mid, f in self.r.feed(data):
+                if mid == hil.HIL_SENSOR_ID:
+                    s = hil.msg_to_sensor(f)
+                    self.sensors.append((s.timestamp_us, tuple(s.accel_body_m_s2)))
+                    u = np.full(self.n_act, 0.1)
+                    self.sock.sendall(self.w.actuators(ActuatorControls(s.timestamp_us, u, True)))
+                elif mid == hil.HIL_GPS_ID:
+                    self.gps += 1
+                else:
+                    self.truth += 1
+        self.sock.close()
+
+
+def _fly(duration_s: float, seed: int = 3):
+    srv, base = _server(duration_s, seed)
+    result = {}
+    t = threading.Thread(target=lambda: result.setdefault("rc", (srv.accept(), srv.run())[1]))
+    t.start()
+    aps = [_FakeAutopilot(base, 1, 4), _FakeAutopilot(base + 1, 2, 3)]
+    threads = [threading.Thread(target=a.serve) for a in aps]
+    for th in threads:
+        th.start()
+    t.join(30)
+    srv.close()
+    for th in threads:
+        th.join(10)
+    return result.get("rc"), aps
+
+
+def test_mixed_team_runs_each_vehicle_at_its_rate_on_one_clock():
+    rc, (heli, wing) = _fly(2.0)
+    assert rc == 0
+    assert [t for t, _ in heli.sensors] == [k * 20_000 for k in range(100)]
+    assert [t for t, _ in wing.sensors] == [k * 33_333 for k in range(61)]  # 60 * 33333 us < 2 s
+    assert heli.gps >= 5 and wing.gps >= 5
+    assert (heli.truth, wing.truth) == (20, 21)  # 10 Hz: every 5th heli step, every 3rd wing step
+
+
+def test_lockstep_flight_is_the_same_for_a_seed_and_differs_for_another():
+    _, a = _fly(1.0, seed=3)
+    _, b = _fly(1.0, seed=3)
+    _, c = _fly(1.0, seed=4)
+    assert a[0].sensors == b[0].sensors and a[1].sensors == b[1].sensors
+    assert a[0].sensors != c[0].sensors
+
+
+def test_an_autopilot_closing_its_link_is_named():
+    srv, base = _server(60.0)
+    err = {}
+
+    def run():
+        try:
+            srv.accept()
+            srv.run()
+        except AutopilotGone as exc:
+            err["exc"] = exc
+
+    t = threading.Thread(target=run)
+    t.start()
+    heli, wing = _FakeAutopilot(base, 1, 4), _FakeAutopilot(base + 1, 2, 3)
+    th = threading.Thread(target=heli.serve)
+    th.start()
+    wing.serve(stop_after=10)  # then closes
+    t.join(30)
+    srv.close()
+    th.join(10)
+    assert "sysid 2" in str(err["exc"]) and str(base + 1) in str(err["exc"])
+    assert srv.t_us == pytest.approx(10 * 33_333, abs=40_000)
+
+
+def test_mismatched_ports_and_bad_speedup_are_refused():
+    w = World(load_vehicle("heli"), seed=1)
+    with pytest.raises(ValueError, match="one rate, port and sysid"):
+        PlantServer([w, w], [50.0, 50.0], [5000])
+    with pytest.raises(ValueError, match="speedup"):
+        PlantServer(w, 50.0, 5000, speedup=-1)
