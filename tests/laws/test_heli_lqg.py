@@ -55,3 +55,26 @@ def test_param_change_recomputes_gains_live(heli_sim):
     F0 = sim.law.main.design.F.copy()
     sim.params.set("HLQG_Q_UV", 4.0)
     assert not np.allclose(sim.law.main.design.F, F0)
+
+
+def test_fallback_is_the_cascaded_attitude_loop(heli_sim):
+    # With the file's defaults the LQG fall-back's attitude LQR and yaw gains are the cascaded law's.
+    cas, lqg = heli_sim("cascaded").law, heli_sim("lqg").law
+    np.testing.assert_allclose(lqg.fb_attitude.F, cas.attitude.F)
+    np.testing.assert_allclose(lqg.fb_attitude.G, cas.attitude.G)
+    for a, b in zip(lqg.fb_yaw.matrices(), cas.yaw.matrices()):
+        np.testing.assert_allclose(a, b)
+
+
+def test_gps_loss_with_a_velocity_does_not_diverge(heli_sim):
+    # The old fall-back (LQR without u, v) let the attitude run away once the vehicle drifted.
+    x0 = np.zeros(11)
+    x0[0], x0[1] = 0.3, -0.3
+
+    def mode(t):
+        ok = t < 0.5
+        return ControlMode(0, armed=True, position=ok, velocity=ok)
+
+    out = heli_sim("lqg").run(30.0, x0=x0, mode=mode)
+    assert np.degrees(np.abs(out["euler"][:, :2])).max() < 3.0
+    assert np.abs(out["u"]).max() <= 0.3

@@ -54,19 +54,21 @@ def cascaded_analysis(law: CascadedLaw):
     dt, o = law.dt_s, law.outer
     F, G = law.attitude.F, law.attitude.G
     kv, kvz = law.kv_xy, law.kv_z
-    kp, kr, kfb = law.yaw_gains
-    az, bzm, bzu, lg = law._yaw_obs
-    # c = [I_n, I_e, I_d, z_fb]; references from vref = Kp (sp - pos) + I
+    kp = law.yaw_gains[0]
+    # yaw observer z (r_fb, plus the disturbance d when the DOB is on): pedal Cz (z + L r)
+    Az, Bzm, Bzu, Ly, Cz = law.yaw.matrices()
+    ny = Az.shape[0]
+    # c = [I_n, I_e, I_d, z_yaw]; references from vref = Kp (sp - pos) + I
     Kp, Ki = np.diag([o.kp_xy, o.kp_xy, o.kp_z]), np.diag([o.ki_xy, o.ki_xy, o.ki_z])
     Vx = np.zeros((3, 15))  # vref = Vx X + Vc c + Vs sp
     Vx[:, 12:15] = -Kp
-    Vc, Vs = np.hstack([np.eye(3), np.zeros((3, 1))]), Kp
+    Vc, Vs = np.hstack([np.eye(3), np.zeros((3, ny))]), Kp
     # attitude refs and collective from body-velocity error (yaw 0, level)
     E = np.zeros((3, 15))
     for k, n in enumerate(("u", "v", "w")):
         E[k, si[n]] = 1.0
     S = np.array([[0, kv, 0], [-kv, 0, 0], [0, 0, -kvz]])  # rows phi_ref, theta_ref, d_col
-    Dc, Cc, Rd = np.zeros((4, 15)), np.zeros((4, 4)), np.zeros((4, 3))
+    Dc, Cc, Rd = np.zeros((4, 15)), np.zeros((4, 3 + ny)), np.zeros((4, 3))
     att = [si["phi"], si["theta"], si["p"], si["q"]]
     Dc[:2, att] = F
     ref_x, ref_c, ref_s = S @ (E - Vx), -S @ Vc, -S @ Vs
@@ -74,14 +76,16 @@ def cascaded_analysis(law: CascadedLaw):
     Cc[:2] += G @ ref_c[:2]
     Rd[:2] += G @ ref_s[:2]
     Dc[2], Cc[2], Rd[2] = ref_x[2], ref_c[2], ref_s[2]
-    Dc[3, 11], Dc[3, si["r"]], Cc[3, 3] = kp, kr + kfb * lg, kfb
-    Ac = np.diag([1.0, 1.0, 1.0, az])
-    Bc = np.zeros((4, 15))
+    Dc[3, 11], Dc[3, si["r"]] = kp, law.yaw_gains[1] + Cz @ Ly
+    Cc[3, 3:] = Cz
+    Ac = np.eye(3 + ny)
+    Ac[3:, 3:] = Az
+    Bc = np.zeros((3 + ny, 15))
     Bc[:3, 12:15] = -dt * Ki
-    Bc[3, si["r"]] = bzm
-    Ec = np.zeros((4, 4))
-    Ec[3, 3] = bzu
-    Rc = np.vstack([dt * Ki, np.zeros((1, 3))])
+    Bc[3:, si["r"]] = Bzm
+    Ec = np.zeros((3 + ny, 4))
+    Ec[3:, 3] = Bzu
+    Rc = np.vstack([dt * Ki, np.zeros((ny, 3))])
     return _close(Pd, Gd, Ac, Bc, Cc, Dc, Ec, Rc, Rd, dt)
 
 
@@ -146,7 +150,12 @@ def report(vehicle) -> dict:
                     "placed_gains_psi_r_rfb": placed.tolist(),
                     "file_gains": list(cas.yaw_gains),
                     "file_gains_poles": cx(np.linalg.eigvals(Ay + By @ np.atleast_2d(cas.yaw_gains))),
-                    "gyro_observer_L": cas._yaw_obs[3]},
+                    "gyro_observer_L": cas.yaw.L[0],
+                    "disturbance_observer": {
+                        "addition": "pedal cancels d_hat/Nped; placed poles unchanged",
+                        "pole_s": cas.params["HCAS_YAW_DOB"],
+                        "observer_poles": cx(np.log(np.linalg.eigvals(cas.yaw.matrices()[0])
+                                                    .astype(complex)) / cas.dt_s)}},
             "outer": {"kv_xy": cas.kv_xy, "kv_z": cas.kv_z, "kp_xy": cas.outer.kp_xy,
                       "kp_z": cas.outer.kp_z, "ki_xy": cas.outer.ki_xy, "ki_z": cas.outer.ki_z},
             "closed_loop_full_plant": ss.modes(np.linalg.eigvals(cl_c.A), cas.dt_s),
@@ -158,7 +167,8 @@ def report(vehicle) -> dict:
             "observer_L": lqg.main.L.tolist(),
             "observer_poles": ss.modes(lqg.main.design.observer.poles, lqg.dt_s),
             "lqr_poles": ss.modes(lqg.main.design.poles_z, lqg.dt_s),
-            "fallback_F": lqg.fallback.design.F.tolist(),
+            "fallback_attitude_F": lqg.fb_attitude.F.tolist(),
+            "fallback_attitude_G": lqg.fb_attitude.G.tolist(),
             "closed_loop_full_plant": ss.modes(np.linalg.eigvals(cl_l.A), lqg.dt_s),
             "margins": _margins(lqg, k_l),
         },
@@ -180,6 +190,8 @@ def _text(rep: dict) -> str:
                   f"{np.round(r['yaw']['seed_gains_poles'], 3).tolist()}",
                   f"  yaw: placed [k_psi k_r k_fb] = {np.round(r['yaw']['placed_gains_psi_r_rfb'], 5).tolist()}, "
                   f"file gains give {np.round(r['yaw']['file_gains_poles'], 3).tolist()}",
+                  f"  yaw (addition): disturbance observer pole {r['yaw']['disturbance_observer']['pole_s']} "
+                  f"1/s; observer poles {np.round(r['yaw']['disturbance_observer']['observer_poles'], 3).tolist()}",
                   f"  outer: {r['outer']}"]
         else:
             L += [f"  LQR F (4x11) =\n{np.array2string(np.array(r['F']), precision=3)}",

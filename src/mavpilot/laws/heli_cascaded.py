@@ -4,8 +4,14 @@ Inner loop (``HCAS_RATE_HZ``, 50 Hz): coupled roll/pitch discrete LQR with
 tracking, ``[d_lat, d_lon] = F [phi, theta, p, q] + G [phi_ref, theta_ref]``,
 designed on the residualised second-order servo-to-attitude model
 (:mod:`mavpilot.laws.heli_common` documents the derivation). Yaw:
-``d_ped = k_psi (psi - psi_ref) + k_r r + k_fb r_fb_hat`` with the gyro
-state ``r_fb`` from a one-state reduced observer driven by the measured r.
+``d_ped = k_psi (psi - psi_ref) + k_r r + k_fb r_fb_hat - d_hat / Nped``,
+the gains placing the seed's -4.7765 +/- 1.5482j (plus a third pole), the
+gyro state ``r_fb`` and (an addition, ``HCAS_YAW_DOB``; 0 = the seed law)
+an unknown yaw acceleration ``d`` from a reduced observer driven by the
+measured r and the applied pedal (:class:`heli_common.YawLoop`). ``d`` is
+mostly the gust's sideslip torque ``Nv v`` (v air-relative, so no velocity
+estimate gives it); cancelling it keeps the placed poles and removes the
+steady heading error.
 
 Outer loops (same rate; the seed's PID form across the cascade):
 ``V_ref = V_ff + Kp (P_c - P) + Ki int(P_c - P)`` in NED (the seed writes
@@ -19,7 +25,9 @@ references with the seed's gains ``Kv`` (< 0)::
 
 Modes: disarmed -> zeros; velocity and position closed when the mode asks
 and the estimator flags them valid; otherwise attitude-only (GPS lost):
-roll/pitch from the AttitudeSetpoint (level by default), altitude held on
+roll/pitch from the AttitudeSetpoint (level by default) plus the hover trim
+attitude learnt while GPS held the vehicle (an addition, ``HCAS_TRIM_TAU``;
+the estimate's level is off by accel bias / g), altitude held on
 the estimator's (baro) altitude with the climb rate from its filtered
 difference. Outputs are increments about trim clipped to ``HELI_SMIN_*`` /
 ``HELI_SMAX_*`` (the vehicle file's safety range).
@@ -44,6 +52,8 @@ _ROWS = [
     ("HCAS_YAW_KR", "yaw_kr", -5.0, 5.0, "s/rad", "pedal per yaw rate"),
     ("HCAS_YAW_KFB", "yaw_kfb", -10.0, 10.0, "", "pedal per gyro state r_fb"),
     ("HCAS_YAW_OBS", "yaw_obs_pole", -200.0, -1.0, "1/s", "gyro-state observer pole"),
+    ("HCAS_YAW_DOB", "yaw_dob_pole", -200.0, 0.0, "1/s",
+     "yaw disturbance-observer pole (addition to the seed law; 0 = off)"),
     ("HCAS_KV_XY", "kv_xy", -1.0, 0.0, "rad s/m", "velocity gain, attitude ref (seed -0.06)"),
     ("HCAS_KV_Z", "kv_z", -1.0, 0.0, "s/m", "velocity gain, collective (seed -0.04)"),
     ("HCAS_KP_XY", "kp_xy", 0.0, 5.0, "1/s", "position gain north/east"),
@@ -55,6 +65,14 @@ _ROWS = [
     ("HCAS_VZ_MAX", "vz_max", 0.1, 10.0, "m/s", "vertical velocity reference limit"),
     ("HCAS_TILT_MAX", "tilt_max", 0.02, 0.8, "rad", "roll/pitch reference limit"),
     ("HCAS_CLIMB_TAU", "climb_tau", 0.01, 5.0, "s", "baro climb-rate filter (attitude-only)"),
+    ("HCAS_ACC_FF", "acc_ff", 0.0, 1.5, "",
+     "acceleration feed-forward gain from the velocity setpoint's rate (addition; 0 = off)"),
+    ("HCAS_ACC_FF_TAU", "acc_ff_tau", 0.01, 5.0, "s", "filter on the acceleration feed-forward"),
+    ("HCAS_ACC_FF_MAX", "acc_ff_max", 0.0, 10.0, "m/s2",
+     "bound per axis on the acceleration feed-forward (a setpoint jump is not an acceleration)"),
+    ("HCAS_TRIM_TAU", "trim_tau", 0.0, 100.0, "s",
+     "hover-trim attitude filter for attitude-only flight (addition; 0 = off, level)"),
+    ("HCAS_TRIM_VMAX", "trim_vmax", 0.0, 5.0, "m/s", "trim is learnt below this ground speed"),
 ]
 
 
@@ -73,7 +91,10 @@ class CascadedLaw(Law):
         self._att_only = False
         self._last_us: int | None = None
         self._need_reset = True
-        self._zfb = 0.0
+        self.yaw = hc.YawLoop()
+        self.trim = hc.TrimLearner()
+        self._vff_last = [math.nan] * 3
+        self._acc_ff = [0.0, 0.0, 0.0]
         self._u = [0.0, 0.0, 0.0, 0.0]
         self.redesign()
         params.subscribe(self._on_param, "HCAS_")
@@ -103,17 +124,18 @@ class CascadedLaw(Law):
                                            p["HCAS_Q_RATE"], p["HCAS_R_CYC"], self.dt_s)
         self._F = self.attitude.F.tolist()
         self._G = self.attitude.G.tolist()
-        obs = hc.yaw_gyro_observer(self._A, self._B, self._si, self._ii, p["HCAS_YAW_OBS"], self.dt_s)
-        # scalar observer on [r | r_fb]: z' = az z + bzm r + bzu d_ped; r_fb_hat = z + l r
-        self._yaw_obs = (float(obs.Az[0, 0]), float(obs.Bzm[0, 0]), float(obs.Bzu[0, 0]),
-                         float(obs.L[0, 0]))
         self.yaw_gains = (p["HCAS_YAW_KP"], p["HCAS_YAW_KR"], p["HCAS_YAW_KFB"])
+        self.yaw.configure(self._A, self._B, self._si, self._ii, self.yaw_gains, p["HCAS_YAW_OBS"],
+                           p["HCAS_YAW_DOB"], self.dt_s)
         o = self.outer
         o.kp_xy, o.kp_z, o.ki_xy, o.ki_z = (p["HCAS_KP_XY"], p["HCAS_KP_Z"], p["HCAS_KI_XY"],
                                             p["HCAS_KI_Z"])
         o.i_max, o.v_xy_max, o.v_z_max = p["HCAS_I_MAX"], p["HCAS_VEL_MAX"], p["HCAS_VZ_MAX"]
         self.kv_xy, self.kv_z, self.tilt_max = p["HCAS_KV_XY"], p["HCAS_KV_Z"], p["HCAS_TILT_MAX"]
         self.climb.tau_s = p["HCAS_CLIMB_TAU"]
+        self.trim.tau_s, self.trim.v_max_m_s = p["HCAS_TRIM_TAU"], p["HCAS_TRIM_VMAX"]
+        self.acc_ff_gain, self.acc_ff_tau = p["HCAS_ACC_FF"], p["HCAS_ACC_FF_TAU"]
+        self.acc_ff_max = p["HCAS_ACC_FF_MAX"]
         self._lo, self._hi = hc.safety_limits(p)
 
     # -- run -----------------------------------------------------------------
@@ -124,16 +146,28 @@ class CascadedLaw(Law):
         self._z_hold = float(state.pos_ned_m[2]) if math.isfinite(state.pos_ned_m[2]) else 0.0
         vd = float(state.vel_ned_m_s[2]) if state.velocity_valid else 0.0
         self.climb.reset(self._z_hold, vd if math.isfinite(vd) else 0.0)
-        self._zfb = 0.0
         self._att_only = False
         self._need_reset = False
         self._u = [0.0, 0.0, 0.0, 0.0]
+        self._vff_last = [math.nan] * 3
+        self._acc_ff = [0.0, 0.0, 0.0]
 
     def _yaw_ref(self, yaw: float, rate: float, dt: float) -> None:
         if math.isfinite(yaw):
             self._psi_ref = yaw
         elif math.isfinite(rate):
             self._psi_ref = hc.wrap_pi(self._psi_ref + rate * dt)
+
+    def _accel_ff(self, vel_ff, dt: float) -> list[float]:
+        """NED acceleration (m/s^2) of the velocity feed-forward: filtered difference, NaN -> 0."""
+        a = dt / (self.acc_ff_tau + dt)
+        for k in range(3):
+            v, last = float(vel_ff[k]), self._vff_last[k]
+            raw = (v - last) / dt if math.isfinite(v) and math.isfinite(last) else 0.0
+            f = self._acc_ff[k] + a * (raw - self._acc_ff[k])
+            self._acc_ff[k] = min(max(f, -self.acc_ff_max), self.acc_ff_max)
+            self._vff_last[k] = v
+        return self._acc_ff
 
     def update(self, t_us, state, setpoint, attitude_sp, mode) -> ActuatorControls:
         dt = hc.check_dt(t_us, self._last_us, self.dt_s)
@@ -142,7 +176,9 @@ class CascadedLaw(Law):
             self._need_reset = True
             return ActuatorControls(t_us, np.zeros(4), armed=False)
         e, w, v, pos = hc.read_state(state)
-        if self._need_reset:
+        if self._need_reset:  # armed again: also forget the learnt trim and yaw estimates
+            self.trim.reset()
+            self.yaw.set_estimate(0.0, 0.0)
             self.reset(state)
         alt_ok = state.altitude_valid and mode.altitude
         att_only = not (mode.velocity and state.velocity_valid)
@@ -151,7 +187,8 @@ class CascadedLaw(Law):
                 self._z_hold = pos[2] if alt_ok else 0.0
                 self.climb.reset(pos[2] if alt_ok else 0.0, self.climb.vel_d)
             self._yaw_ref(attitude_sp.yaw_rad, attitude_sp.yaw_rate_rad_s, dt)
-            phi_ref, theta_ref = attitude_sp.roll_rad, attitude_sp.pitch_rad
+            phi_ref = attitude_sp.roll_rad + self.trim.trim[0]
+            theta_ref = attitude_sp.pitch_rad + self.trim.trim[1]
             d_col = 0.0
             if alt_ok:
                 vd = self.climb.update(pos[2], dt)
@@ -173,26 +210,22 @@ class CascadedLaw(Law):
                 self.climb.update(pos[2], dt)  # keep it warm for a GPS loss
             du, dv, dw = hc.ned_to_body(e, (v[0] - vref[0], v[1] - vref[1], v[2] - vref[2]))
             phi_ref, theta_ref = self.kv_xy * dv, -self.kv_xy * du
+            if self.acc_ff_gain > 0.0:  # lean into the commanded acceleration (v' = g phi, u' = -g theta)
+                ax, ay, _ = hc.ned_to_body(e, self._accel_ff(setpoint.vel_ned_m_s, dt))
+                phi_ref += self.acc_ff_gain * ay / 9.81
+                theta_ref -= self.acc_ff_gain * ax / 9.81
             d_col = -self.kv_z * dw
             self.climb.vel_d = v[2]
+            self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
         self._att_only = att_only
         tm = self.tilt_max
         phi_ref = min(max(phi_ref, -tm), tm)
         theta_ref = min(max(theta_ref, -tm), tm)
-        F, G = self._F, self._G
-        x0, x1, x2, x3 = e[0], e[1], w[0], w[1]
-        d_lat = F[0][0] * x0 + F[0][1] * x1 + F[0][2] * x2 + F[0][3] * x3 \
-            + G[0][0] * phi_ref + G[0][1] * theta_ref
-        d_lon = F[1][0] * x0 + F[1][1] * x1 + F[1][2] * x2 + F[1][3] * x3 \
-            + G[1][0] * phi_ref + G[1][1] * theta_ref
-        az, bzm, bzu, lg = self._yaw_obs
-        r = w[2]
-        r_fb = self._zfb + lg * r
-        kp, kr, kfb = self.yaw_gains
-        d_ped = kp * hc.wrap_pi(e[2] - self._psi_ref) + kr * r + kfb * r_fb
+        d_lat, d_lon = hc.cyclic(self._F, self._G, e, w, phi_ref, theta_ref)
+        d_ped = self.yaw.command(hc.wrap_pi(e[2] - self._psi_ref), w[2])
         lo, hi = self._lo, self._hi
         out = [min(max(d_lat, lo[0]), hi[0]), min(max(d_lon, lo[1]), hi[1]),
                min(max(d_col, lo[2]), hi[2]), min(max(d_ped, lo[3]), hi[3])]
-        self._zfb = az * self._zfb + bzm * r + bzu * out[3]
+        self.yaw.observe(w[2], out[3])
         self._u = out
         return ActuatorControls(t_us, np.array(out), armed=True)

@@ -84,11 +84,109 @@ def design_yaw(A, B, si, ii, poles) -> np.ndarray:
     return ss.place(Ay, By, poles).ravel()
 
 
-def yaw_gyro_observer(A, B, si, ii, pole: float, dt: float) -> ss.ReducedObserver:
-    """Discrete reduced observer of the gyro state r_fb from measured psi, r."""
-    Ay, By = yaw_subsystem(A, B, si, ii)
+def yaw_gyro_observer(A, B, si, ii, pole: float, dt: float,
+                      dob_pole: float = 0.0) -> ss.ReducedObserver:
+    """Discrete reduced observer of the gyro state r_fb (and a yaw disturbance) from measured r.
+
+    The model is ``[r, r_fb]`` (heading does not enter it). With ``dob_pole``
+    < 0 it is augmented by ``d``, a constant unknown yaw acceleration
+    (rad/s^2) in the ``r`` row (``r' = ... + Nped d_ped + d``): the sideslip
+    coupling ``Nv v`` of a gust (v is air-relative, so the velocity estimate
+    does not give it), ``Np p``, ``Nw w``, ``Ncol d_col`` and model error.
+    Unmeasured states are then ``[r_fb, d]`` with s-plane poles
+    ``(pole, dob_pole)``.
+    """
+    r, fb = si["r"], si["r_fb"]
+    n = 3 if dob_pole < 0.0 else 2
+    Ay = np.zeros((n, n))
+    Ay[:2, :2] = A[np.ix_([r, fb], [r, fb])]
+    By = np.zeros((n, 1))
+    By[:2, 0] = B[[r, fb], ii["d_ped"]]
+    poles = [pole]
+    if n == 3:
+        Ay[0, 2] = 1.0
+        # a single measured output cannot take a repeated pole: nudge an equal one
+        poles.append(dob_pole * 1.01 if abs(dob_pole - pole) < 1e-9 * abs(pole) else dob_pole)
     Ad, Bd = ss.discretize(Ay, By, dt)
-    return ss.reduced_observer(Ad, Bd, [0, 1], poles=[math.exp(pole * dt)], dt=dt)
+    return ss.reduced_observer(Ad, Bd, [0], poles=np.exp(np.asarray(poles) * dt), dt=dt)
+
+
+class YawLoop:
+    """Heading hold on the pedal: the seed's placed law plus an optional disturbance observer.
+
+    ``d_ped = k_psi (psi - psi_ref) + k_r r + k_fb r_fb_hat - d_hat / Nped``.
+    ``r_fb_hat`` (and ``d_hat``) come from :func:`yaw_gyro_observer` driven
+    by the measured r and the pedal actually applied. The placed gains
+    ``[k_psi, k_r, k_fb]`` set the heading poles (seed: -4.7765 +/- 1.5482j
+    plus a third pole); cancelling ``d_hat`` at the input leaves them
+    unchanged (separation) and adds the observer poles, so a constant yaw
+    disturbance leaves no heading error (the observer acts as integral
+    action) and a gust's sideslip torque is rejected at the observer's
+    bandwidth instead of the heading loop's.
+    """
+
+    __slots__ = ("kp", "kr", "kfb", "inv_nped", "Az", "Bzm", "Bzu", "L", "z", "dob")
+
+    def __init__(self) -> None:
+        self.kp = self.kr = self.kfb = 0.0
+        self.inv_nped = 0.0
+        self.dob = False
+        self.Az, self.Bzm, self.Bzu, self.L = [[0.0]], [0.0], [0.0], [0.0]
+        self.z = [0.0]
+
+    def configure(self, A, B, si, ii, gains, fb_pole: float, dob_pole: float, dt: float) -> None:
+        """Set gains ``(k_psi, k_r, k_fb)`` and design the observer; the estimate is kept."""
+        obs = yaw_gyro_observer(A, B, si, ii, fb_pole, dt, dob_pole)
+        old = self.estimate(0.0) if len(self.z) else [0.0]
+        self.kp, self.kr, self.kfb = (float(g) for g in gains)
+        self.dob = dob_pole < 0.0
+        self.inv_nped = 1.0 / float(B[si["r"], ii["d_ped"]])
+        self.Az = obs.Az.tolist()
+        self.Bzm, self.Bzu, self.L = obs.Bzm[:, 0].tolist(), obs.Bzu[:, 0].tolist(), obs.L[:, 0].tolist()
+        self.z = [0.0] * len(self.L)
+        self.set_estimate(0.0, old[0], old[1] if len(old) > 1 and self.dob else 0.0)
+
+    def matrices(self):
+        """``(Az, Bzm, Bzu, L, Cz)`` as arrays: ``z+ = Az z + Bzm r + Bzu d_ped``,
+        ``[r_fb, d]_hat = z + L r``, pedal ``Cz . (z + L r)`` (for the design report)."""
+        cz = [self.kfb] + ([-self.inv_nped] if self.dob else [])
+        return (np.array(self.Az), np.array(self.Bzm), np.array(self.Bzu), np.array(self.L),
+                np.array(cz))
+
+    def estimate(self, r: float) -> list[float]:
+        """``[r_fb_hat]`` or ``[r_fb_hat, d_hat]`` for the measured rate r (rad/s)."""
+        return [zi + li * r for zi, li in zip(self.z, self.L)]
+
+    def set_estimate(self, r: float, r_fb: float, d: float = 0.0) -> None:
+        """Make the estimate ``r_fb`` (and ``d``) at the measured rate r (bumpless hand-over)."""
+        want = [r_fb, d][: len(self.z)]
+        self.z = [w - li * r for w, li in zip(want, self.L)]
+
+    def command(self, psi_err: float, r: float) -> float:
+        """Pedal (unclipped) for the heading error ``psi - psi_ref`` (rad) and rate r (rad/s)."""
+        z, L = self.z, self.L
+        u = self.kp * psi_err + self.kr * r + self.kfb * (z[0] + L[0] * r)
+        if self.dob:
+            u -= (z[1] + L[1] * r) * self.inv_nped
+        return u
+
+    def observe(self, r: float, d_ped: float) -> None:
+        """Advance the observer one period with the pedal that was applied (after clipping)."""
+        z, A, bm, bu = self.z, self.Az, self.Bzm, self.Bzu
+        if len(z) == 1:
+            self.z = [A[0][0] * z[0] + bm[0] * r + bu[0] * d_ped]
+        else:
+            self.z = [A[0][0] * z[0] + A[0][1] * z[1] + bm[0] * r + bu[0] * d_ped,
+                      A[1][0] * z[0] + A[1][1] * z[1] + bm[1] * r + bu[1] * d_ped]
+
+
+def cyclic(F, G, e, w, phi_ref: float, theta_ref: float) -> tuple[float, float]:
+    """``[d_lat, d_lon] = F [phi, theta, p, q] + G [phi_ref, theta_ref]`` (F, G nested lists)."""
+    x0, x1, x2, x3 = e[0], e[1], w[0], w[1]
+    return (F[0][0] * x0 + F[0][1] * x1 + F[0][2] * x2 + F[0][3] * x3
+            + G[0][0] * phi_ref + G[0][1] * theta_ref,
+            F[1][0] * x0 + F[1][1] * x1 + F[1][2] * x2 + F[1][3] * x3
+            + G[1][0] * phi_ref + G[1][1] * theta_ref)
 
 
 # -- LQG law ---------------------------------------------------------------------
@@ -288,3 +386,38 @@ class ClimbRateFromAlt:
             self.vel_d += a * ((down_m - self._last) / dt - self.vel_d)
         self._last = down_m
         return self.vel_d
+
+
+class TrimLearner:
+    """Hover trim attitude ``(roll, pitch)`` (rad) in the estimator's frame.
+
+    While position/velocity control holds the vehicle (horizontal speed
+    below ``v_max_m_s``), the estimated roll and pitch are low-passed with
+    time constant ``tau_s`` (the first sample initialises it). Attitude-only
+    flight then holds this attitude for a "level" setpoint instead of the
+    estimator's level: the estimate's tilt is off by the accelerometer's
+    bias over g (unobservable in a constant-heading hover with any of the
+    sensors: GPS, accelerometer and magnetometer agree with it), and the
+    true hover trim need not be level. ``tau_s`` 0: off (trim stays zero).
+    """
+
+    __slots__ = ("tau_s", "v_max_m_s", "trim", "_have")
+
+    def __init__(self, tau_s: float = 0.0, v_max_m_s: float = 1.0) -> None:
+        self.tau_s, self.v_max_m_s = tau_s, v_max_m_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.trim = [0.0, 0.0]
+        self._have = False
+
+    def update(self, roll: float, pitch: float, speed_m_s: float, dt: float) -> None:
+        if self.tau_s <= 0.0 or not speed_m_s < self.v_max_m_s:
+            return
+        if not self._have:
+            self.trim = [roll, pitch]
+            self._have = True
+            return
+        a = dt / (self.tau_s + dt)
+        self.trim[0] += a * (roll - self.trim[0])
+        self.trim[1] += a * (pitch - self.trim[1])

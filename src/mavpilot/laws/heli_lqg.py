@@ -12,13 +12,20 @@ is rotated into body axes (``R_nb^T V_ref``) as the [u, v, w] references;
 heading closes through ``r_ref = HLQG_YAW_KP wrap(psi_ref - psi)`` plus the
 yaw-rate feed-forward.
 
-Attitude-only fall-back (velocity not valid, e.g. GPS lost): body
-velocities cannot be measured, so a second LQR/observer pair is designed on
-the model without u, v (their coupling becomes a disturbance) with the same
-weights, tracking ``[phi, theta, w, r]``: roll/pitch from the
-AttitudeSetpoint (level by default), ``w`` from the filtered baro climb
-rate with an altitude hold, ``r`` from the heading loop. The observer state
-is carried across the switch so the flapping estimate does not jump.
+Attitude-only fall-back (velocity not valid, e.g. GPS lost): the seed's
+fall-back is the cascaded law's attitude loop, and so is this one (its own
+``HLQG_FB_*`` parameters, defaults equal to the cascaded law's): coupled
+roll/pitch LQR with tracking on the residualised attitude model, the placed
+yaw law with gyro-state and disturbance observer (:class:`heli_common.YawLoop`),
+collective from the filtered baro climb rate with an altitude hold, and
+roll/pitch references from the AttitudeSetpoint plus the hover trim learnt
+with GPS (:class:`heli_common.TrimLearner`). A second LQR on the model
+without u, v (their strong coupling Lu, Lv, Mu, Mv left as a disturbance)
+was tried first and is not used: with the LQG weights it let the attitude
+drift 8 deg and the vehicle crash after a GPS loss. The hand-over is
+bumpless: the yaw observer runs in both modes (warm), the attitude loop is
+static, and on GPS return the LQG observer restarts from the fall-back's
+``r_fb`` estimate (flapping 0; its poles settle it in ~0.15 s).
 """
 
 from __future__ import annotations
@@ -54,6 +61,18 @@ _ROWS = [
     ("HLQG_YAW_KP", "yaw_kp", 0.0, 10.0, "1/s", "yaw-rate reference per heading error"),
     ("HLQG_R_MAX", "r_max", 0.05, 5.0, "rad/s", "yaw-rate reference limit"),
     ("HLQG_CLIMB_TAU", "climb_tau", 0.01, 5.0, "s", "baro climb-rate filter (attitude-only)"),
+    ("HLQG_FB_Q_ATT", "fb_q_att", 1e-3, 1e5, "", "fall-back attitude LQR weight on roll/pitch"),
+    ("HLQG_FB_Q_RATE", "fb_q_rate", 0.0, 1e4, "", "fall-back attitude LQR weight on p, q"),
+    ("HLQG_FB_R_CYC", "fb_r_cyc", 1e-3, 1e4, "", "fall-back attitude LQR weight on cyclic"),
+    ("HLQG_FB_YAW_KP", "fb_yaw_kp", -5.0, 0.0, "1/rad", "fall-back pedal per heading error"),
+    ("HLQG_FB_YAW_KR", "fb_yaw_kr", -5.0, 5.0, "s/rad", "fall-back pedal per yaw rate"),
+    ("HLQG_FB_YAW_KFB", "fb_yaw_kfb", -10.0, 10.0, "", "fall-back pedal per gyro state r_fb"),
+    ("HLQG_FB_YAW_OBS", "fb_yaw_obs_pole", -200.0, -1.0, "1/s", "fall-back gyro-state observer pole"),
+    ("HLQG_FB_YAW_DOB", "fb_yaw_dob_pole", -200.0, 0.0, "1/s",
+     "fall-back yaw disturbance-observer pole (0 = off)"),
+    ("HLQG_FB_KV_Z", "fb_kv_z", -1.0, 0.0, "s/m", "fall-back collective per climb-rate error"),
+    ("HLQG_TRIM_TAU", "trim_tau", 0.0, 100.0, "s", "hover-trim attitude filter (0 = off, level)"),
+    ("HLQG_TRIM_VMAX", "trim_vmax", 0.0, 5.0, "m/s", "trim is learnt below this ground speed"),
 ]
 
 _MEAS = ("u", "v", "p", "q", "phi", "theta", "w", "r")
@@ -104,6 +123,9 @@ class LqgLaw(Law):
         super().__init__(vehicle, params)
         self.outer = hc.OuterLoop()
         self.climb = hc.ClimbRateFromAlt(0.3)
+        self._A, self._B, self._si, self._ii = hc.model(vehicle)
+        self.fb_yaw = hc.YawLoop()
+        self.trim = hc.TrimLearner()
         self._psi_ref = 0.0
         self._z_hold = 0.0
         self._att_only = False
@@ -135,9 +157,15 @@ class LqgLaw(Law):
         self.dt_s = 1.0 / p["HLQG_RATE_HZ"]
         old = getattr(self, "main", None)
         self.main = _Runtime(design_from_params(self.vehicle, p), list(hc.STATES))
-        names_fb = [n for n in hc.STATES if n not in ("u", "v")]
-        self.fallback = _Runtime(design_from_params(self.vehicle, p, drop=("u", "v"),
-                                                    tracked=("phi", "theta", "w", "r")), names_fb)
+        A, B, si, ii = self._A, self._B, self._si, self._ii
+        self.fb_attitude = hc.design_attitude(A, B, si, ii, p["HLQG_FB_Q_ATT"], p["HLQG_FB_Q_RATE"],
+                                              p["HLQG_FB_R_CYC"], self.dt_s)
+        self._fbF, self._fbG = self.fb_attitude.F.tolist(), self.fb_attitude.G.tolist()
+        self.fb_yaw.configure(A, B, si, ii, (p["HLQG_FB_YAW_KP"], p["HLQG_FB_YAW_KR"],
+                                             p["HLQG_FB_YAW_KFB"]),
+                              p["HLQG_FB_YAW_OBS"], p["HLQG_FB_YAW_DOB"], self.dt_s)
+        self.fb_kv_z = p["HLQG_FB_KV_Z"]
+        self.trim.tau_s, self.trim.v_max_m_s = p["HLQG_TRIM_TAU"], p["HLQG_TRIM_VMAX"]
         if old is not None:  # keep the flapping estimate across a redesign
             self.main.z = old.z.copy()
         o = self.outer
@@ -157,7 +185,6 @@ class LqgLaw(Law):
         vd = float(state.vel_ned_m_s[2]) if state.velocity_valid else 0.0
         self.climb.reset(self._z_hold, vd if math.isfinite(vd) else 0.0)
         self.main.z[:] = 0.0
-        self.fallback.z[:] = 0.0
         self._att_only = False
         self._need_reset = False
 
@@ -178,29 +205,14 @@ class LqgLaw(Law):
             self._need_reset = True
             return ActuatorControls(t_us, np.zeros(4), armed=False)
         e, w, v, pos = hc.read_state(state)
-        if self._need_reset:
+        if self._need_reset:  # armed again: also forget the learnt trim and yaw estimates
+            self.trim.reset()
+            self.fb_yaw.set_estimate(0.0, 0.0)
             self.reset(state)
         alt_ok = state.altitude_valid and mode.altitude
         att_only = not (mode.velocity and state.velocity_valid)
         if att_only:
-            if not self._att_only:
-                self._z_hold = pos[2] if alt_ok else 0.0
-                self.climb.reset(pos[2] if alt_ok else 0.0, self.climb.vel_d)
-            rt = self.fallback
-            vd = self.climb.update(pos[2], dt) if alt_ok else 0.0
-            cr = attitude_sp.climb_rate_m_s
-            if not alt_ok:
-                vd_ref = 0.0
-            elif math.isfinite(cr):
-                self._z_hold, vd_ref = pos[2], -cr
-            else:
-                vd_ref = min(max(self.outer.kp_z * (self._z_hold - pos[2]), -self.outer.v_z_max),
-                             self.outer.v_z_max)
-            # [p, q, phi, theta, w, r]: w taken as the NED down rate (near level)
-            xm = np.array((w[0], w[1], e[0], e[1], vd, w[2]))
-            ref = np.array((attitude_sp.roll_rad, attitude_sp.pitch_rad, vd_ref,
-                            self._r_ref(e[2], attitude_sp.yaw_rad,
-                                        attitude_sp.yaw_rate_rad_s, dt)))
+            u = self._fallback(att_only != self._att_only, e, w, pos, attitude_sp, alt_ok, dt)
         else:
             rt = self.main
             use_xy = mode.position and state.position_valid
@@ -209,16 +221,48 @@ class LqgLaw(Law):
             if alt_ok:
                 self.climb.update(pos[2], dt)
             self.climb.vel_d = v[2]
+            self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
             ub, vb, wb = hc.ned_to_body(e, v)
             urf, vrf, wrf = hc.ned_to_body(e, vref)
             xm = np.array((ub, vb, w[0], w[1], e[0], e[1], wb, w[2]))
             ref = np.array((urf, vrf, wrf,
                             self._r_ref(e[2], setpoint.yaw_rad, setpoint.yaw_rate_rad_s, dt)))
-        if att_only != self._att_only:  # hand the [a_s, b_s, r_fb] estimate over
-            rt.set_estimate(xm, self._xu_last)
+            if self._att_only:  # back from the fall-back: restart the observer from its r_fb
+                rt.set_estimate(xm, np.array((0.0, 0.0, self.fb_yaw.estimate(w[2])[0])))
+            self._xu_last = rt.estimate(xm)
+            u = rt.Km @ xm + rt.Fz @ rt.z + rt.G @ ref
+            np.clip(u, self._lo, self._hi, out=u)
+            rt.z = rt.Az @ rt.z + rt.Bzm @ xm + rt.Bzu @ u
         self._att_only = att_only
-        self._xu_last = rt.estimate(xm)
-        u = rt.Km @ xm + rt.Fz @ rt.z + rt.G @ ref
-        np.clip(u, self._lo, self._hi, out=u)
-        rt.z = rt.Az @ rt.z + rt.Bzm @ xm + rt.Bzu @ u
+        self.fb_yaw.observe(w[2], float(u[3]))  # warm in both modes: a bumpless hand-over
         return ActuatorControls(t_us, u, armed=True)
+
+    def _fallback(self, entering: bool, e, w, pos, attitude_sp, alt_ok: bool, dt: float) -> np.ndarray:
+        """Attitude-only flight: the cascaded law's attitude, yaw and climb-rate loops."""
+        if entering:
+            self._z_hold = pos[2] if alt_ok else 0.0
+            self.climb.reset(pos[2] if alt_ok else 0.0, self.climb.vel_d)
+        yaw, rate = attitude_sp.yaw_rad, attitude_sp.yaw_rate_rad_s
+        if math.isfinite(yaw):
+            self._psi_ref = yaw
+        elif math.isfinite(rate):
+            self._psi_ref = hc.wrap_pi(self._psi_ref + rate * dt)
+        d_col = 0.0
+        if alt_ok:
+            vd = self.climb.update(pos[2], dt)
+            cr = attitude_sp.climb_rate_m_s
+            if math.isfinite(cr):
+                self._z_hold, vd_ref = pos[2], -cr
+            else:
+                vd_ref = min(max(self.outer.kp_z * (self._z_hold - pos[2]), -self.outer.v_z_max),
+                             self.outer.v_z_max)
+            d_col = -self.fb_kv_z * (vd - vd_ref)
+        elif math.isfinite(attitude_sp.thrust):
+            d_col = 2.0 * attitude_sp.thrust - 1.0  # 0.5 = hover trim
+        phi_ref = attitude_sp.roll_rad + self.trim.trim[0]
+        theta_ref = attitude_sp.pitch_rad + self.trim.trim[1]
+        d_lat, d_lon = hc.cyclic(self._fbF, self._fbG, e, w, phi_ref, theta_ref)
+        d_ped = self.fb_yaw.command(hc.wrap_pi(e[2] - self._psi_ref), w[2])
+        u = np.array((d_lat, d_lon, d_col, d_ped))
+        np.clip(u, self._lo, self._hi, out=u)
+        return u
