@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-_FIELDS_3 = ("pos_true", "vel_true", "euler_true", "pos_est", "vel_est", "pos_sp", "vel_sp")
+_FIELDS_3 = ("pos_true", "vel_true", "euler_true", "pos_est", "vel_est", "euler_est", "pos_sp", "vel_sp")
 
 
 class FlightRecorder:
@@ -44,6 +44,7 @@ class FlightRecorder:
         self.airspeed_true[i] = truth.airspeed_m_s
         self.pos_est[i] = state.pos_ned_m
         self.vel_est[i] = state.vel_ned_m_s
+        self.euler_est[i] = state.euler_rad
         if nav is not None:
             self.pos_sp[i] = nav.trajectory.pos_ned_m
             self.vel_sp[i] = nav.trajectory.vel_ned_m_s
@@ -101,6 +102,12 @@ def score(rec: FlightRecorder, t0_s: float, control_names: list[str]) -> dict[st
     m.update(_axis_stats(att[:, :2], ("roll", "pitch"), "att_deg"))
     yaw_err = np.degrees(wrap_pi(rec.euler_true[idx, 2] - rec.yaw_sp[idx]))
     m.update(_axis_stats(yaw_err[:, None], ("yaw",), "yaw_err_deg"))
+    # The same against the estimate (what an onboard log sees), and the heading estimate's
+    # own error, so control error and estimation error can be told apart.
+    est_yaw_err = np.degrees(wrap_pi(rec.euler_est[idx, 2] - rec.yaw_sp[idx]))
+    m.update(_axis_stats(est_yaw_err[:, None], ("yaw",), "est_yaw_err_deg"))
+    heading_est_err = np.degrees(wrap_pi(rec.euler_est[idx, 2] - rec.euler_true[idx, 2]))
+    m.update(_axis_stats(heading_est_err[:, None], ("yaw",), "heading_est_err_deg"))
     air_err = rec.airspeed_true[idx] - rec.airspeed_sp[idx]
     m.update(_axis_stats(air_err[:, None], ("airspeed",), "airspeed_err_m_s"))
     for k, name in enumerate(control_names):

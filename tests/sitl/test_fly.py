@@ -44,6 +44,8 @@ def test_heli_cascaded_hover_meets_the_seed_flight_result():
     assert m["vel_err_m_s_max_d"] <= 0.3, m
     assert m["att_deg_max_roll"] <= 3.0 and m["att_deg_max_pitch"] <= 3.0, m
     assert m["yaw_err_deg_max_yaw"] <= 3.0, m
+    # What the seed's onboard logs measured: heading held against the estimate.
+    assert m["est_yaw_err_deg_max_yaw"] <= 3.0, m
 
 
 def test_heli_lqg_hover_meets_the_seed_flight_result():
