@@ -25,10 +25,11 @@ from __future__ import annotations
 import math
 import functools
 from dataclasses import dataclass, replace
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavpilot.mavlink.mission_items import MissionReject, check_jump, item_from_msg, item_msg
 from mavpilot.navigation import mission as m
 from mavpilot.params import ParamDef, ParamStore
 
@@ -46,125 +47,10 @@ R = mavlink2  # MAV_MISSION_* / MAV_RESULT_* constants
 MISSION, FENCE, RALLY, ALL = 0, 1, 2, 255
 UINT16_MAX = 65535
 GUIDED_GOTO, GUIDED_CHANGE_ALT = 2, 3  # MISSION_ITEM_INT.current flags
-POSITION_COMMANDS = frozenset({m.NAV_WAYPOINT, m.NAV_LOITER_UNLIM, m.NAV_LOITER_TURNS,
-                               m.NAV_LOITER_TIME, m.NAV_LAND, m.NAV_TAKEOFF})
-POSITION_FRAMES = m.GLOBAL_FRAMES | m.RELATIVE_FRAMES
 GUIDED_COMMANDS = frozenset({m.NAV_WAYPOINT, m.NAV_LOITER_UNLIM})
 
 Sender = Callable[[Any, Any], None]
 GuidedFn = Callable[[m.MissionItem, Any], int]
-
-
-class _Rule(NamedTuple):
-    """Accepted range of one parameter. ``nan``: None rejects NaN, else NaN -> ``nan``."""
-
-    lo: float
-    hi: float
-    nan: float | None = None
-    integer: bool = False
-
-
-_INF = math.inf
-_SOFT = _Rule(-_INF, _INF, 0.0)  # any finite value, NaN means the default 0
-_YAW = _Rule(-360.0, 360.0, math.nan)  # NaN kept: "keep current heading"
-_NONNEG_SOFT = _Rule(0.0, _INF, 0.0)
-_NONNEG = _Rule(0.0, _INF)
-_FLAG = _Rule(0.0, 1.0, 0.0, True)
-# param1..param4 per command; None = unused (stored as 0).
-PARAM_RULES: dict[int, tuple[_Rule | None, ...]] = {
-    m.NAV_WAYPOINT: (_NONNEG_SOFT, _NONNEG_SOFT, _SOFT, _YAW),  # hold s, accept m, pass m, yaw
-    m.NAV_LOITER_UNLIM: (None, None, _SOFT, _YAW),  # -, -, radius m, yaw
-    m.NAV_LOITER_TURNS: (_NONNEG, _FLAG, _SOFT, _SOFT),  # turns, heading req, radius, xtrack
-    m.NAV_LOITER_TIME: (_NONNEG, _FLAG, _SOFT, _SOFT),  # time s, heading req, radius, xtrack
-    m.NAV_RETURN_TO_LAUNCH: (None, None, None, None),
-    m.NAV_LAND: (_SOFT, _Rule(0.0, 2.0, 0.0, True), None, _YAW),  # abort alt, land mode
-    m.NAV_TAKEOFF: (_Rule(-90.0, 90.0, 0.0), None, None, _YAW),  # pitch deg
-    m.DO_JUMP: (_Rule(0.0, UINT16_MAX, None, True),  # target seq (checked vs count)
-                _Rule(-1.0, UINT16_MAX, None, True), None, None),  # repeat, -1 forever
-    m.DO_CHANGE_SPEED: (_Rule(0.0, 3.0, None, True), _Rule(-2.0, _INF),  # type, m/s
-                        _Rule(-2.0, 100.0, -1.0), None),  # throttle %
-}
-_PARAM_RESULTS = (R.MAV_MISSION_INVALID_PARAM1, R.MAV_MISSION_INVALID_PARAM2,
-                  R.MAV_MISSION_INVALID_PARAM3, R.MAV_MISSION_INVALID_PARAM4)
-
-
-class MissionReject(Exception):
-    """An item or request is refused; ``result`` is the MAV_MISSION_RESULT to send."""
-
-    def __init__(self, result: int, why: str) -> None:
-        super().__init__(why)
-        self.result = result
-
-
-def _param(i: int, value: float, rule: _Rule | None) -> float:
-    if rule is None:
-        return 0.0
-    value = float(value)
-    if math.isnan(value):
-        if rule.nan is None:
-            raise MissionReject(_PARAM_RESULTS[i], f"param{i + 1} is NaN")
-        return rule.nan
-    if not (math.isfinite(value) and rule.lo <= value <= rule.hi) or (
-            rule.integer and value != round(value)):
-        raise MissionReject(_PARAM_RESULTS[i], f"param{i + 1} = {value:g} out of range")
-    return value
-
-
-def _coord_e7(value: float | int, is_int: bool, limit_deg: float, result: int, name: str) -> int:
-    if not is_int:  # legacy MISSION_ITEM: float degrees
-        value = float(value)
-        if not math.isfinite(value):
-            raise MissionReject(result, f"{name} is {value}")
-        value = round(value * 1e7)
-    if abs(value) > limit_deg * 1e7:
-        raise MissionReject(result, f"{name} {value * 1e-7:g} deg out of range")
-    return int(value)
-
-
-def item_from_msg(msg: Any, max_alt_m: float = _INF) -> m.MissionItem:
-    """Validate a MISSION_ITEM_INT or MISSION_ITEM and convert it to a MissionItem.
-
-    Raises :class:`MissionReject` with the specific MAV_MISSION_RESULT.
-    DO_JUMP targets are checked against the mission length separately.
-    """
-    is_int = msg.get_type() == "MISSION_ITEM_INT"
-    cmd = int(msg.command)
-    if cmd not in m.SUPPORTED_COMMANDS:
-        raise MissionReject(R.MAV_MISSION_UNSUPPORTED, f"command {cmd} not supported")
-    has_pos = cmd in POSITION_COMMANDS
-    if has_pos and msg.frame not in POSITION_FRAMES:
-        raise MissionReject(R.MAV_MISSION_UNSUPPORTED_FRAME, f"frame {msg.frame} not supported")
-    p = [_param(i, v, rule) for i, (v, rule) in
-         enumerate(zip((msg.param1, msg.param2, msg.param3, msg.param4), PARAM_RULES[cmd]))]
-    x, y, z = 0, 0, 0.0
-    if has_pos:
-        x = _coord_e7(msg.x, is_int, 90.0, R.MAV_MISSION_INVALID_PARAM5_X, "latitude")
-        y = _coord_e7(msg.y, is_int, 180.0, R.MAV_MISSION_INVALID_PARAM6_Y, "longitude")
-        z = float(msg.z)
-        if not (math.isfinite(z) and abs(z) <= max_alt_m):
-            raise MissionReject(R.MAV_MISSION_INVALID_PARAM7, f"altitude {z} m out of range")
-    return m.MissionItem(seq=int(msg.seq), frame=int(msg.frame), command=cmd,
-                         param1=p[0], param2=p[1], param3=p[2], param4=p[3],
-                         x=x, y=y, z=z, autocontinue=int(msg.autocontinue))
-
-
-def check_jump(item: m.MissionItem, count: int) -> None:
-    """DO_JUMP must target an existing item other than itself."""
-    if item.command == m.DO_JUMP:
-        target = int(item.param1)
-        if target >= count or target == item.seq:
-            raise MissionReject(R.MAV_MISSION_INVALID_PARAM1,
-                                f"DO_JUMP at {item.seq} to missing/self seq {target}")
-
-
-def item_msg(item: m.MissionItem, target: Any, current: bool, legacy: bool = False) -> Any:
-    """MISSION_ITEM_INT for ``item`` addressed to ``target`` (MISSION_ITEM if ``legacy``)."""
-    args = (target.sysid, target.compid, item.seq, item.frame, item.command, int(current),
-            item.autocontinue, item.param1, item.param2, item.param3, item.param4)
-    if legacy:
-        return mavlink2.MAVLink_mission_item_message(*args, item.x * 1e-7, item.y * 1e-7,
-                                                     item.z, MISSION)
-    return mavlink2.MAVLink_mission_item_int_message(*args, item.x, item.y, item.z, MISSION)
 
 
 def mission_current_msg(seq: int, total: int, mission_state: int = 0,
