@@ -18,8 +18,9 @@ A ``scheme://`` spelling (MAVSDK style) is accepted too.
 Every link packs and parses with pymavlink's MAVLink 2 ``ardupilotmega``
 dialect; each peer has its own parser, so interleaved TCP clients or UDP
 senders cannot corrupt each other's frames. Nothing here blocks or reads
-a clock: ``poll`` reads at most ``max_bytes`` (plus at most one UDP
-datagram) per call, so a flood cannot starve the control loop, and
+a clock: ``poll`` parses less than ``2 * max_bytes`` per call (the
+budget, plus at most one UDP datagram, itself cut to ``max_bytes``), so a
+flood cannot starve the control loop, and
 reconnect back-off is counted in ``poll`` calls.
 
 Peer ids: UDP -> ``(host, port)`` of the remote socket; tcpin -> ``(host,
@@ -321,8 +322,31 @@ class UdpLink(Link):
             except OSError:  # e.g. ICMP port unreachable reported late
                 self.stats.errors += 1
                 return
+            if len(data) > max_bytes:
+                # No MAVLink sender packs more than a few frames in a datagram:
+                # parse at most max_bytes of one, so a 64 KB datagram costs no
+                # more than the budget (a poll parses < 2 * max_bytes in all).
+                self.stats.rx_bytes += len(data) - max_bytes
+                self.stats.rx_bad += 1
+                data = data[:max_bytes]
             budget -= len(data)
-            self._feed(self._peer_for(addr), data, out)
+            peer = self._peer_for(addr)
+            self._drop_partial(peer.parser)
+            self._feed(peer, data, out)
+
+    def _drop_partial(self, parser) -> None:
+        """Forget a frame left incomplete by the previous datagram.
+
+        Every MAVLink sender puts whole frames in a datagram, so such a
+        fragment can never complete; kept, a garbage header claiming 255
+        bytes would swallow the next valid datagrams (a stuck link after
+        one bad packet).
+        """
+        if len(parser.buf) - parser.buf_index > 0:
+            parser.buf = bytearray()
+            parser.buf_index = 0
+            parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
+            self.stats.rx_bad += 1
 
     def _peer_for(self, addr: tuple) -> Peer:
         if not self.listen:

@@ -12,6 +12,10 @@ Filtering before dispatch:
   (no forwarding between links); ``target_component`` is left to the
   services, since 0 and 1 both mean "the autopilot" to the clients.
 
+Signing: links added with the same MAVLink 2 signing key share one table
+of incoming stream timestamps, so a signed packet captured on one link is
+rejected as a replay on every other link of this router too.
+
 Ground-station presence: a HEARTBEAT whose ``type`` is MAV_TYPE_GCS (6),
 as QGroundControl, MAVProxy and MAVSDK send, marks its link as having a
 ground station; its simulation time (the ``t_us`` of the ``poll`` that
@@ -97,6 +101,11 @@ class Router:
     # ---- links ------------------------------------------------------------
     def add_link(self, link: Link, *, gcs: bool = True) -> int:
         """Register ``link``; ``gcs=False`` keeps it out of broadcasts."""
+        if link.signing is not None:
+            for other in self._links.values():
+                if other.signing is not None and other.signing.config.key == link.signing.config.key:
+                    link.signing.share_streams(other.signing)  # one replay table per key
+                    break
         link_id = self._next_id
         self._next_id += 1
         self._links[link_id] = link

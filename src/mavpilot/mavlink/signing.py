@@ -166,6 +166,21 @@ class LinkSigning:
     def timestamp_10us(self) -> int:
         return self.state.timestamp
 
+    def share_streams(self, other: "LinkSigning") -> None:
+        """Use ``other``'s table of incoming stream timestamps from now on.
+
+        Links of one vehicle that share a key must share this table (as
+        ArduPilot's channels do): otherwise a packet captured on one link
+        replays on another, whose table has never seen its stream. Our
+        outgoing link id and timestamp stay per link.
+        """
+        if other.config.key != self.config.key:
+            raise SigningError("only links with the same signing key can share replay protection")
+        table = other.state.stream_timestamps
+        for stream, ts in self.state.stream_timestamps.items():
+            table[stream] = max(ts, table.get(stream, ts))
+        self.state.stream_timestamps = table
+
     def advance(self, t_us: int) -> None:
         """Follow simulation time ``t_us`` (us) if configured; never goes back."""
         if self.config.follow_sim_time:
