@@ -338,9 +338,6 @@ def test_bad_command_and_mission_input_get_specific_answers(sitl_factory):
     assert ack.type == MAV.MAV_MISSION_UNSUPPORTED_FRAME
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="out-of-range finite guided targets are accepted and flown "
-                   "(gcs.py _on_target_global has no lat/lon range check; navigator.set_guided_target "
-                   "has no distance/speed bound): see issue 4 report")
 def test_absurd_but_finite_guided_targets_are_refused(sitl_factory):
     s = sitl_factory("heli", speedup=0, n_extra_outs=1)
     m = ex.connect(s.url())

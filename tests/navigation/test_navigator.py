@@ -296,3 +296,21 @@ def test_wing_rtl_returns_and_loiters_over_home_at_rtl_altitude():
     radii = [math.hypot(*p[:2]) for _, p, _, _ in r.log[-600:]]
     assert max(radii) < 90.0 and -r.sim.pos[2] == pytest.approx(100.0, abs=2.0)
     assert r.status.armed and r.nav.returner.done
+
+
+@pytest.mark.parametrize("pos, vel, why", [
+    ((1e30, 0.0, -10.0), None, "from home"),          # absurd distance
+    ((10.0, 0.0, -1e30), None, "altitude"),           # absurd height
+    (None, (3e38, 0.0, 0.0), "NAV_SPEED_MAX"),        # absurd speed
+])
+def test_absurd_but_finite_guided_targets_are_refused(pos, vel, why):
+    from mavpilot.navigation.geodesy import DEFAULT_HOME
+    from mavpilot.navigation.mission import Mission
+    from mavpilot.navigation.navigator import Navigator
+    from mavpilot.params import ParamStore
+
+    p = ParamStore()
+    p.declare(Navigator.param_defs("helicopter"))
+    nav = Navigator("helicopter", p, Mission(), DEFAULT_HOME)
+    ok, reason = nav.set_guided_target(pos, vel)
+    assert not ok and why in reason

@@ -62,11 +62,19 @@ def recv(m, types, timeout_s: float = 30.0):
     return wait_until(m, lambda msg: msg.get_type() in types, f"{types}", timeout_s)
 
 
-def set_mode(m, name: str) -> None:
-    m.set_mode(name)
-    wait_until(m, lambda msg: msg.get_type() == "HEARTBEAT" and
-               msg.custom_mode == m.mode_mapping()[name], f"mode {name}")
-    print(f"mode {name}")
+def set_mode(m, name: str, attempts: int = 20) -> None:
+    """Request a mode until the heartbeat shows it (GUIDED is refused until the pre-arm checks pass)."""
+    number = m.mode_mapping()[name]
+    for _ in range(attempts):
+        m.set_mode(name)
+        try:
+            wait_until(m, lambda msg: msg.get_type() == "HEARTBEAT" and msg.custom_mode == number,
+                       f"mode {name}", 3.0)
+        except TimeoutError:
+            continue
+        print(f"mode {name}")
+        return
+    raise RuntimeError(f"mode {name} refused: see the vehicle's STATUSTEXT messages")
 
 
 def arm(m) -> None:

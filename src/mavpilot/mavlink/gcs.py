@@ -258,6 +258,10 @@ class GcsInterface:
             return
         pos = np.array((msg.x, msg.y, msg.z), float)
         vel = np.array((msg.vx, msg.vy, msg.vz), float)
+        if not (np.all(np.isfinite(pos)) or msg.type_mask & _POS_IGNORE == _POS_IGNORE):
+            pos[:] = np.nan  # non-finite components: no position target (rotating them would warn)
+        if not np.all(np.isfinite(vel)):
+            vel[:] = np.nan
         frame = msg.coordinate_frame
         state = self.ap.state
         if frame in (_M.MAV_FRAME_BODY_NED, _M.MAV_FRAME_BODY_OFFSET_NED, _M.MAV_FRAME_LOCAL_OFFSET_NED):
@@ -280,7 +284,11 @@ class GcsInterface:
                          _M.MAV_FRAME_GLOBAL_RELATIVE_ALT):
             self.setpoints_ignored += 1
             return
-        pos = lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, 0.0, self.ap.home)
+        lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            self.setpoints_ignored += 1
+            return
+        pos = lla_to_ned(lat, lon, 0.0, self.ap.home)
         pos[2] = (self.ap.home.alt_m - msg.alt) if frame in GLOBAL_FRAMES else -msg.alt
         vel = np.array((msg.vx, msg.vy, msg.vz), float)
         self._apply_target(pos, vel, msg.type_mask, msg.yaw, msg.yaw_rate)

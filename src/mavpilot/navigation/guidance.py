@@ -60,6 +60,8 @@ def param_defs(kind: str) -> list[ParamDef]:
             P("NAV_RTL_ALT_M", 15.0, 2, 500, "m", "RTL altitude above home"),
             P("NAV_RTL_LOIT_S", 2.0, 0, 60, "s", "hover over home before landing"),
             P("NAV_GUID_TMO_S", 3.0, 0.1, 30, "s", "guided velocity / attitude target timeout (sim time)"),
+            P("NAV_GUID_MAX_M", 2000.0, 10, 100000, "m", "guided targets farther than this from home are refused"),
+            P("NAV_GUID_ALT_M", 1000.0, 10, 10000, "m", "guided targets higher than this above home are refused"),
         ]
     if kind == "fixed_wing":
         return [
@@ -81,6 +83,8 @@ def param_defs(kind: str) -> list[ParamDef]:
             P("NAV_LDET_ALT_M", 1.0, 0.1, 10, "m", "touchdown: below this height above home"),
             P("NAV_RTL_ALT_M", 100.0, 20, 1000, "m", "RTL altitude above home"),
             P("NAV_GUID_TMO_S", 3.0, 0.1, 30, "s", "guided attitude target timeout (sim time)"),
+            P("NAV_GUID_MAX_M", 20000.0, 100, 200000, "m", "guided targets farther than this from home are refused"),
+            P("NAV_GUID_ALT_M", 3000.0, 10, 10000, "m", "guided targets higher than this above home are refused"),
         ]
     raise ValueError(f"vehicle kind {kind!r} is not helicopter or fixed_wing")
 

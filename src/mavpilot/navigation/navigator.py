@@ -115,6 +115,13 @@ class Navigator:
         if np.any(np.isinf(pos)) or np.any(np.isinf(vel)) or math.isinf(yaw_rad) or math.isinf(yaw_rate_rad_s):
             return False, "guided target has infinite components"
         has_pos, has_vel = np.isfinite(pos), np.isfinite(vel)
+        p = self.p
+        if has_pos[:2].all() and math.hypot(pos[0], pos[1]) > p["NAV_GUID_MAX_M"]:
+            return False, f"guided target {math.hypot(pos[0], pos[1]):.0f} m from home > NAV_GUID_MAX_M"
+        if has_pos[2] and not -100.0 <= -pos[2] <= p["NAV_GUID_ALT_M"]:
+            return False, f"guided target altitude {-pos[2]:.0f} m outside -100..NAV_GUID_ALT_M"
+        if self.heli and has_vel.any() and float(np.linalg.norm(np.where(has_vel, vel, 0.0))) > p["NAV_SPEED_MAX"]:
+            return False, "guided velocity above NAV_SPEED_MAX"
         if not has_pos.any() and not has_vel.any() and not math.isfinite(yaw_rad) \
                 and not math.isfinite(yaw_rate_rad_s):
             return False, "guided target commands nothing"
