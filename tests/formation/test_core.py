@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mavpilot.formation.core import FormationCore
-from mavpilot.formation.shapes import FormationError
+from mavpilot.formation.shapes import FormationError, default_params
 from mavpilot.formation.tracks import FleetClock
 
 FOLLOWERS = [2, 3, 4, 5]
@@ -203,3 +203,29 @@ def test_point_mass_takeoff_assembly_keeps_min_separation():
     # followers start in a row east of the leader and cross paths to reach their wedge slots
     core, min_sep = _fly_circle("heading", duration_s=30.0, score_after_s=0.0)
     assert min_sep >= 4.0  # planned with a 1 m buffer for the point mass lagging its plan
+
+
+def test_formation_heading_turns_at_a_pace_the_outer_slot_can_fly():
+    # GIVEN a 6 m wedge (outer slot 17 m from the leader), followers limited to 3 m/s
+    params = default_params()
+    params.set("FORM_SPACING_M", 6.0)
+    params.set("FORM_SPD_MAX", 3.0)
+    core = FormationCore(1, FOLLOWERS, shape="wedge", params=params)
+    for s in FOLLOWERS:
+        core.engage(s)
+    _observe_all(core, 0.0, (0, 0, -10), yaw=0.0)
+    core.step()
+    # WHEN the hovering leader snaps round to east
+    for k in range(1, 21):
+        _observe_all(core, 0.1 * k, (0, 0, -10), yaw=math.pi / 2)
+        core.step()
+    # THEN the formation turned at (3 m/s) / (17 m) = 10 deg/s, not at once
+    reach_m = math.hypot(12.0, 12.0)
+    assert core.formation_yaw() == pytest.approx(2.0 * 3.0 / reach_m, rel=0.06)
+    _, vel, _ = core.slot_targets()
+    assert np.max(np.linalg.norm(vel, axis=1)) <= 3.0 + 1e-9
+    # AND it ends on the leader's heading
+    for k in range(21, 200):
+        _observe_all(core, 0.1 * k, (0, 0, -10), yaw=math.pi / 2)
+        core.step()
+    assert core.formation_yaw() == pytest.approx(math.pi / 2, abs=1e-3)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pymavlink import mavutil
@@ -47,6 +47,8 @@ _TYPE_MASK = (_M.POSITION_TARGET_TYPEMASK_AX_IGNORE | _M.POSITION_TARGET_TYPEMAS
               | _M.POSITION_TARGET_TYPEMASK_AZ_IGNORE | _M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
 _SEQ_ARDUPILOT = ("mode", "arm", "takeoff", "climb", "formation")
 _SEQ_PX4 = ("arm", "takeoff", "climb", "mode", "formation")
+_MAX_FALLBACKS = 5
+_AIRBORNE = (_M.MAV_LANDED_STATE_TAKEOFF, _M.MAV_LANDED_STATE_IN_AIR)
 
 
 @dataclass
@@ -67,6 +69,9 @@ class VehicleLink:
     next_try_wall_s: float = 0.0
     rates_requested: bool = False
     has_attitude: bool = False
+    phase_since_s: float = math.nan  # fleet time the current start-up phase began
+    fallbacks: int = 0  # start-up steps undone (disarmed, left guided, never left the ground)
+    acks: dict = field(default_factory=dict)  # command -> MAV_RESULT, for the current phase
 
     @property
     def px4(self) -> bool:
@@ -182,13 +187,19 @@ class FormationController:
                     "spacing_m": self.p["FORM_SPACING_M"], "min_sep_m": self.p["FORM_MIN_SEP_M"]})
         return out
 
-    def run(self, duration_s: float | None = None, wall_timeout_s: float = 600.0, until=None) -> dict:
+    def run(self, duration_s: float | None = None, wall_timeout_s: float = 600.0, until=None,
+            pump=None) -> dict:
         """Poll until ``duration_s`` of vehicle time has passed (from the first message),
-        ``until(self)`` is true, or the wall-clock backstop expires; returns :meth:`summary`."""
+        ``until(self)`` is true, or the wall-clock backstop expires; returns :meth:`summary`.
+
+        ``pump()``, if given, is called every loop (e.g. another link's reader
+        that ``until`` looks at, so both run in one thread)."""
         wall_end = time.monotonic() + wall_timeout_s
         start = self.now_s
         while time.monotonic() < wall_end:
             self.poll(0.01)
+            if pump is not None:
+                pump()
             if math.isnan(start):
                 start = self.now_s
             if duration_s is not None and math.isfinite(start) and self.now_s - start >= duration_s:
@@ -262,16 +273,43 @@ class FormationController:
                 pass
         elif kind == "EXTENDED_SYS_STATE":
             v.landed_state = msg.landed_state
-        elif kind == "COMMAND_ACK" and msg.result not in (_M.MAV_RESULT_ACCEPTED, _M.MAV_RESULT_IN_PROGRESS):
+        elif kind == "COMMAND_ACK":
+            v.acks[msg.command] = msg.result
+            if msg.result in (_M.MAV_RESULT_ACCEPTED, _M.MAV_RESULT_IN_PROGRESS):
+                return
             self.core.metrics.add_event(self.now_s, v.sysid, "command_refused",
                                         f"command {msg.command} result {msg.result}")
+
+    def _set_phase(self, v: VehicleLink, phase: str) -> None:
+        v.phase, v.tries, v.next_try_wall_s = phase, 0, 0.0
+        v.phase_since_s, v.acks = self.now_s, {}
+
+    def _fall_back(self, v: VehicleLink, phase: str, why: str) -> None:
+        """Undo start-up to ``phase`` (bounded: a vehicle that keeps refusing is given up)."""
+        v.fallbacks += 1
+        if v.fallbacks > _MAX_FALLBACKS:
+            v.phase = "released"
+            self.core.metrics.add_event(self.now_s, v.sysid, "start_failed", f"{why}, {_MAX_FALLBACKS} times")
+            return
+        self.core.metrics.add_event(self.now_s, v.sysid, "start_retry", f"{why}: back to {phase}")
+        self._set_phase(v, phase)
+
+    def _took_off(self, v: VehicleLink) -> bool:
+        """Take-off under way: accepted, or the vehicle says it left the ground.
+
+        Altitude alone is not proof: a grounded vehicle's baro drifts by a
+        metre, so without a landed state it takes half the take-off height.
+        """
+        if v.acks.get(_M.MAV_CMD_NAV_TAKEOFF) == _M.MAV_RESULT_ACCEPTED or v.landed_state in _AIRBORNE:
+            return True
+        return v.landed_state == _M.MAV_LANDED_STATE_UNDEFINED and v.rel_alt_m > 0.5 * self.p["FORM_TKOFF_ALT"]
 
     def _advance(self, v: VehicleLink, wall: float) -> None:
         seq = _SEQ_PX4 if v.px4 else _SEQ_ARDUPILOT
         if v.phase == "wait":
             if v.mav_type < 0 or not self.core.tracks[v.sysid].known:
                 return
-            v.phase = seq[0] if self.takeoff else "formation"
+            self._set_phase(v, seq[0] if self.takeoff else "formation")
             if not self.takeoff:
                 self.core.engage(v.sysid)
         if v.phase == "formation":
@@ -283,24 +321,34 @@ class FormationController:
             return
         if v.phase == "released":
             return
-        done = {"mode": v.guided, "arm": v.armed,
-                "takeoff": not v.on_ground or v.rel_alt_m > 0.5,
+        k = seq.index(v.phase)
+        # A step already done can come undone (auto-disarm on the ground, a mode change): redo it.
+        if k > seq.index("arm") and not v.armed:
+            self._fall_back(v, "arm", "disarmed during start-up")
+            return
+        if not v.px4 and k > seq.index("mode") and not v.guided:
+            self._fall_back(v, "mode", f"left guided mode (custom_mode {v.custom_mode})")
+            return
+        if v.phase == "climb" and v.on_ground and self.now_s - v.phase_since_s > self.p["FORM_TKOFF_TMO_S"]:
+            self._fall_back(v, "takeoff", f"still on the ground {self.p['FORM_TKOFF_TMO_S']:g} s after take-off")
+            return
+        done = {"mode": v.guided, "arm": v.armed, "takeoff": self._took_off(v),
                 "climb": v.rel_alt_m >= self.p["FORM_TKOFF_ALT"] - 1.0}[v.phase]
         if v.phase == "arm" and v.armed and not v.on_ground and not v.px4:
-            v.phase = "formation"  # already flying in guided: nothing to take off
+            self._set_phase(v, "formation")  # already flying in guided: nothing to take off
             self.core.engage(v.sysid)
             return
         if done:
-            nxt = seq[seq.index(v.phase) + 1]
-            v.phase, v.tries, v.next_try_wall_s = nxt, 0, 0.0
+            nxt = seq[k + 1]
+            self._set_phase(v, nxt)
             if nxt == "formation" or (v.px4 and nxt == "mode"):
                 self.core.engage(v.sysid)  # PX4 needs setpoints streaming before OFFBOARD
             return
         if v.phase == "climb" or wall < v.next_try_wall_s:
             return
         if v.tries >= _MAX_TRIES:
+            self.core.metrics.add_event(self.now_s, v.sysid, "start_failed", f"no success at step {v.phase}")
             v.phase = "released"
-            self.core.metrics.add_event(self.now_s, v.sysid, "start_failed", f"no success at step {seq}")
             return
         v.tries += 1
         v.next_try_wall_s = wall + _RETRY_WALL_S

@@ -49,6 +49,10 @@ from mavpilot.params import ParamStore
 _LOST_OBSTACLE_TIMEOUTS = 10.0
 
 
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
 @dataclass(frozen=True, slots=True)
 class FollowerCommand:
     """One follower's target at fleet time ``t_s``: NED position (m) about the common
@@ -107,6 +111,9 @@ class FormationCore:
         self._goal = np.zeros((len(followers), 3))  # commanded slot offsets
         self._rate = np.zeros((len(followers), 3))  # d(offset)/dt, m/s, in self.frame
         self._assigned = False
+        self._fyaw = math.nan  # formation heading (rad) at fleet time _fyaw_t_s
+        self._fyaw_t_s = math.nan
+        self._fyaw_rate = 0.0  # rad/s, held until the next step
         self.set_formation(shape=shape, offsets=offsets, frame=frame)
         self.p.subscribe(self._on_param, "FORM_")
 
@@ -168,10 +175,15 @@ class FormationCore:
         if spacing_m is not None:
             self.p.set("FORM_SPACING_M", float(spacing_m))
         if frame is not None and check_frame(frame) != self.frame:
-            # Re-express the current offsets in the new frame so the change is smooth.
-            yaw = self._leader_yaw(self.clock.now_s)
-            ned = offsets_to_ned(self._cur, self.frame, yaw)
-            self._cur = ned_to_frame(ned, frame, yaw)
+            if frame == "heading":
+                # NED -> heading: the NED offsets are heading offsets for a formation heading of
+                # north, so restart the heading there; it then turns toward the leader's at the
+                # rate of formation_yaw (a rigid turn, not slots cut across the formation).
+                self._fyaw, self._fyaw_t_s, self._fyaw_rate = 0.0, self.clock.now_s, 0.0
+            else:
+                # Heading -> NED: re-express the current offsets so nothing jumps.
+                yaw = self.formation_yaw()
+                self._cur = ned_to_frame(offsets_to_ned(self._cur, self.frame, yaw), frame, yaw)
             self.frame = frame
         if offsets is not None:
             self._custom = check_offsets(offsets, len(self.followers))
@@ -215,6 +227,7 @@ class FormationCore:
         dt = 0.0 if math.isnan(self._last_step_s) else min(max(now - self._last_step_s, 0.0), 1.0)
         self._last_step_s = now
         self._check_links(now)
+        self._advance_heading(now)
         self._advance_offsets(dt)
         self._record_separation(now)
         live = [s for s in self.followers if s in self.engaged and s not in self.lost and self.tracks[s].known]
@@ -239,7 +252,9 @@ class FormationCore:
         capture_m = self.p["FORM_CAPTURE_M"]
         for n, (s, i) in enumerate(zip(live, idx)):
             if not limited[n] and np.linalg.norm(slot_pos[i] - pos[n]) <= capture_m:
-                out.append(FollowerCommand(s, now, slot_pos[i], slot_vel[i], yaw, "track"))
+                # Aim FORM_LEAD_S ahead along the slot's motion: the vehicle's own loops lag a moving target.
+                lead_pos = slot_pos[i] + slot_vel[i] * self.p["FORM_LEAD_S"]
+                out.append(FollowerCommand(s, now, lead_pos, slot_vel[i], yaw, "track"))
             else:
                 # Fly the planned motion itself, so the vehicle moves as the separation check assumed.
                 vel = (end[n] - pos[n]) / horizon
@@ -247,19 +262,29 @@ class FormationCore:
                                            "limited" if limited[n] else "approach"))
         return out
 
+    def slot_errors_m(self) -> dict[int, float]:
+        """Distance (m) of each engaged, live follower from its slot now (reported positions)."""
+        now = self.clock.now_s
+        if not (math.isfinite(now) and self.tracks[self.leader].known):
+            return {}
+        slots, _, _ = self._slots(now)
+        return {s: float(np.linalg.norm(self.tracks[s].position_at(now) - slots[i]))
+                for i, s in enumerate(self.followers)
+                if s in self.engaged and s not in self.lost and self.tracks[s].known}
+
     def slot_targets(self, t_s: float | None = None):
         """(positions (n, 3), velocities (n, 3), yaw) of every slot at fleet time ``t_s``."""
         return self._slots(self.clock.now_s if t_s is None else t_s)
 
     def _slots(self, t_s: float, truth: bool = False):
         ldr = self.tracks[self.leader]
-        yaw = self._leader_yaw(t_s)
+        yaw = self.formation_yaw(t_s)
         off_ned = offsets_to_ned(self._cur, self.frame, yaw)
         p_l = ldr.position_at(t_s, truth)
         v_l = ldr.truth_vel_ned_m_s if truth and ldr.truth_vel_ned_m_s is not None else ldr.vel_ned_m_s
         vel = np.broadcast_to(v_l, off_ned.shape) + offsets_to_ned(self._rate, self.frame, yaw)
         if self.frame == "heading":
-            r = ldr.yaw_rate_rad_s
+            r = self._fyaw_rate if math.isfinite(self._fyaw) else ldr.yaw_rate_rad_s
             vel = vel + np.column_stack([-r * off_ned[:, 1], r * off_ned[:, 0], np.zeros(len(off_ned))])
         norm = np.linalg.norm(vel, axis=1, keepdims=True)
         vel = vel * np.minimum(1.0, self.p["FORM_SPD_MAX"] / np.maximum(norm, 1e-9))
@@ -270,6 +295,41 @@ class FormationCore:
         if not math.isfinite(ldr.yaw_rad):
             return 0.0
         return ldr.yaw_at(t_s) if math.isfinite(t_s) else ldr.yaw_rad
+
+    def formation_yaw(self, t_s: float | None = None) -> float:
+        """Formation heading (rad from north) at fleet time ``t_s``: the frame of heading offsets.
+
+        It follows the leader's heading with its yaw rate fed forward, closing
+        the rest with time constant FORM_YAW_TC_S, at no more than
+        FORM_YAW_RATE_DS and no faster than keeps the outermost slot within
+        FORM_SPD_MAX (leader speed + rate x reach), so a leader that snaps
+        round (a CIRCLE entry, a waypoint corner) turns the formation at a
+        pace the followers can fly. A leader turning faster than that (a tight
+        circle in the heading frame) is followed in heading with a lag.
+        """
+        t = self.clock.now_s if t_s is None else t_s
+        if math.isnan(self._fyaw):
+            return self._leader_yaw(t)
+        dt = min(max(t - self._fyaw_t_s, 0.0), 1.0) if math.isfinite(t - self._fyaw_t_s) else 0.0
+        return _wrap_pi(self._fyaw + self._fyaw_rate * dt)
+
+    def _advance_heading(self, now: float) -> None:
+        ldr = self.tracks[self.leader]
+        if math.isnan(self._fyaw):
+            self._fyaw, self._fyaw_t_s = self._leader_yaw(now), now
+            self._fyaw_rate = ldr.yaw_rate_rad_s if math.isfinite(ldr.yaw_rad) else 0.0
+            return
+        self._fyaw, self._fyaw_t_s = self.formation_yaw(now), now
+        err = _wrap_pi(self._leader_yaw(now) - self._fyaw)
+        ff = ldr.yaw_rate_rad_s if math.isfinite(ldr.yaw_rad) else 0.0
+        lim = math.radians(self.p["FORM_YAW_RATE_DS"])
+        reach_m = float(np.max(np.linalg.norm(np.vstack([self._cur, self._goal])[:, :2], axis=1)))
+        if self.frame == "heading" and reach_m > 1e-6:
+            # Turning the formation moves a slot at (leader speed + rate x its reach): keep the
+            # outermost within FORM_SPD_MAX, or the followers could not fly their slots.
+            spare_m_s = self.p["FORM_SPD_MAX"] - float(np.hypot(*ldr.vel_ned_m_s[:2]))
+            lim = min(lim, max(spare_m_s, 0.0) / reach_m)
+        self._fyaw_rate = min(max(ff + err / self.p["FORM_YAW_TC_S"], -lim), lim)
 
     def _advance_offsets(self, dt: float) -> None:
         err = self._goal - self._cur

@@ -127,10 +127,17 @@ def param_defs() -> list[ParamDef]:
         P("FORM_RECFG_M_S", 2.0, 0.1, 50, "m/s", "rate at which slot offsets move on a reconfiguration"),
         P("FORM_RATE_HZ", 10.0, 1, 50, "Hz", "setpoint rate in vehicle time"),
         P("FORM_SPD_MAX", 8.0, 0.5, 50, "m/s", "largest commanded follower speed"),
+        P("FORM_LEAD_S", 0.0, 0.0, 5, "s", "a follower on its slot is sent the slot this far ahead "
+          "along its motion (covers the vehicle's tracking lag)"),
         P("FORM_KP", 0.5, 0.0, 5, "1/s", "position-error gain of the planned motion (separation check)"),
+        P("FORM_YAW_RATE_DS", 20.0, 1, 360, "deg/s", "fastest turn of the formation heading (outer slots "
+          "move at this rate times their distance from the leader)"),
+        P("FORM_YAW_TC_S", 1.0, 0.05, 30, "s", "time constant of the formation heading toward the leader's"),
         P("FORM_LDR_TMO_S", 3.0, 0.2, 60, "s", "leader silent this long (vehicle time): followers hold"),
         P("FORM_FOL_TMO_S", 3.0, 0.2, 60, "s", "follower silent this long (vehicle time): dropped"),
         P("FORM_TKOFF_ALT", 10.0, 1, 500, "m", "follower takeoff altitude above its home"),
+        P("FORM_TKOFF_TMO_S", 5.0, 1, 120, "s", "follower still on the ground this long (vehicle time) "
+          "after its take-off was accepted: take-off sent again"),
         P("FORM_CLOSE_UP", 0.0, 0, 1, "", "1: remaining followers move up into a lost one's slot"),
     ]
 
