@@ -61,7 +61,9 @@ def test_loss_rate_is_seeded_and_near_the_setting():
 def test_latency_is_a_floor_and_order_is_kept_without_jitter():
     proxy, got, sent_at = _run(0.0, 0.2, 100, seed=1)
     assert [k for k, _, _ in got] == list(range(100))
-    assert min(t - sent_at[k] for k, t, _ in got) >= 0.2
+    # sent_at is stamped after sendto() returns, when the proxy may already hold the
+    # datagram: allow that stamping offset (1 ms), not a shorter delay.
+    assert min(t - sent_at[k] for k, t, _ in got) >= 0.2 - 1e-3
 
 
 def test_client_replies_reach_the_sender_from_the_listen_port():
