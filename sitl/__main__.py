@@ -5,7 +5,11 @@ link (see :mod:`sitl.plant_server`). ``--team FILE.json`` (written by
 ``mavpilot sitl --count/--team``) serves a whole team from one process on
 one clock: a JSON list of members (``index``, ``vehicle``, ``home``) plus
 ``port_base``; member i is sysid i + 1 on port ``port_base + i`` with seed
-``--seed + i``. Exit codes: 0 on SIGTERM/SIGINT or end of ``--duration``;
+``--seed + i``. ``--serial DEVICE:BAUD`` / ``--pty LINK`` serve one
+vehicle's simulator link on a serial device instead (see
+:class:`sitl.plant_server.SerialPort`; SIGUSR1/SIGUSR2 simulate a USB
+unplug/replug). The battery state goes to the autopilot as BATTERY_STATUS
+at 1 Hz of simulation time. Exit codes: 0 on SIGTERM/SIGINT or end of ``--duration``;
 3 when an autopilot closes its link; 2 for bad arguments.
 """
 
@@ -13,18 +17,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 
 from mavpilot.models import VehicleFileError, load_vehicle
 from mavpilot.navigation.geodesy import GeoOrigin
 from mavpilot.process import parse_home
-from sitl.plant_server import SIM_PORT_BASE, AutopilotGone, PlantServer
-from sitl.sensors import SensorConfig
+from sitl.plant_server import SIM_PORT_BASE, AutopilotGone, PlantServer, SerialPort
+from sitl.sensors import GpsGlitch, SensorConfig
 from sitl.world import World
 
 #: Sensor sample (= control tick) rate per vehicle kind: the laws' base rates.
 SENSOR_RATE_HZ = {"helicopter": 50.0, "fixed_wing": 30.0}
+DEFAULT_GLITCH_S = 30.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,7 +51,44 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=float("inf"), help="stop after this many sim seconds")
     p.add_argument("--team", default=None, metavar="FILE.json",
                    help="serve a team (members and port base, JSON) instead of --vehicle/--port")
+    p.add_argument("--serial", default=None, metavar="DEVICE:BAUD",
+                   help="serve the simulator link on this serial device instead of TCP (e.g. one end of a socat pair)")
+    p.add_argument("--pty", default=None, metavar="LINK",
+                   help="serve the simulator link on a new pseudo-terminal whose device is linked at LINK; "
+                        "SIGUSR1 unplugs it, SIGUSR2 plugs it in again")
+    p.add_argument("--battery-start", type=float, default=None, metavar="FRAC",
+                   help="battery state of charge at start, 0..1 (default: the vehicle file's)")
+    p.add_argument("--gps-glitch", action="append", default=[], metavar="T:N:E[:DUR]",
+                   help="GPS position jumps N m north, E m east from T s for DUR s (default 30); repeatable")
     return p
+
+
+def parse_glitches(specs: list[str]) -> tuple[GpsGlitch, ...]:
+    """``T:N:E[:DUR]`` strings -> GpsGlitch (times in s of simulation time, offsets in m)."""
+    out = []
+    for text in specs:
+        try:
+            vals = [float(v) for v in text.split(":")]
+        except ValueError:
+            vals = []
+        if len(vals) not in (3, 4) or not all(math.isfinite(v) for v in vals) or (len(vals) == 4 and vals[3] <= 0):
+            raise SystemExit(f"sitl: --gps-glitch must be T:N:E[:DUR] (s, m, m, s > 0), got {text!r}")
+        t, n, e = vals[:3]
+        out.append(GpsGlitch(t, (n, e, 0.0), vals[3] if len(vals) == 4 else DEFAULT_GLITCH_S))
+    return tuple(out)
+
+
+def serial_port_from_args(args) -> SerialPort | None:
+    if args.serial and args.pty:
+        raise SystemExit("sitl: give --serial or --pty, not both")
+    if args.pty:
+        return SerialPort(pty_link=args.pty)
+    if args.serial:
+        device, _, baud = args.serial.rpartition(":")
+        if not device or not baud.isdigit():
+            raise SystemExit(f"sitl: --serial must be DEVICE:BAUD, got {args.serial!r}")
+        return SerialPort(device=device, baud=int(baud))
+    return None
 
 
 def world_from_args(args, vehicle_name: str | None = None, home: GeoOrigin | None = None,
@@ -74,9 +117,14 @@ def world_from_args(args, vehicle_name: str | None = None, home: GeoOrigin | Non
         except ValueError:
             raise SystemExit(f"sitl: --gps-outage must be T0:T1, got {args.gps_outage!r}")
         sensors["gps_outages_s"] = ((t0, t1),)
+    if args.gps_glitch:
+        sensors["gps_glitches"] = parse_glitches(args.gps_glitch)
     cfg = SensorConfig.noise_free(**sensors) if args.no_noise else SensorConfig.from_dict(sensors)
+    battery = {"start_frac": args.battery_start} if args.battery_start is not None else None
+    if battery and not 0.0 <= args.battery_start <= 1.0:
+        raise SystemExit(f"sitl: --battery-start must be in 0..1, got {args.battery_start}")
     return World(vehicle, start=start, sensors=cfg, wind=wind, seed=args.seed if seed is None else seed,
-                 home=home or parse_home(args.home))
+                 home=home or parse_home(args.home), battery=battery)
 
 
 def server_from_args(args) -> PlantServer:
@@ -92,7 +140,7 @@ def server_from_args(args) -> PlantServer:
         worlds, ports, sysids = [world_from_args(args)], [args.port], None
     rates = [SENSOR_RATE_HZ[w.vehicle.kind] for w in worlds]
     return PlantServer(worlds, rates, ports, speedup=args.speedup, lockstep=not args.free_run,
-                       duration_s=args.duration, sysids=sysids)
+                       duration_s=args.duration, sysids=sysids, serial=serial_port_from_args(args))
 
 
 def main(argv=None) -> int:
@@ -108,6 +156,8 @@ def main(argv=None) -> int:
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGUSR1, lambda *_: server.request_unplug())
+    signal.signal(signal.SIGUSR2, lambda *_: server.request_replug())
     try:
         server.listen()
         server.accept()

@@ -22,6 +22,7 @@ only ever sleeps: it never changes what is computed); 0 runs flat out.
 from __future__ import annotations
 
 import math
+import os
 import select
 import socket
 import sys
@@ -34,6 +35,8 @@ from sitl.truth import TruthState
 from sitl.world import World
 
 SIM_PORT_BASE = 4560
+BATTERY_RATE_HZ = 1.0  # BATTERY_STATUS on the simulator link, in simulation time
+SERIAL_RESEND_S = 0.2  # wall seconds of silence on a serial link before the frame is re-sent
 _SIM_COMPID = 51  # any non-autopilot component id: the plant is not the vehicle
 
 
@@ -57,32 +60,138 @@ def truth_to_msg(t: TruthState, home) -> mavlink2.MAVLink_hil_state_quaternion_m
         air_cm_s, air_cm_s, *a_mg)
 
 
+class SerialPort:
+    """The plant's end of a serial plant link: a device, or a pseudo-terminal it creates.
+
+    ``device``: an existing serial device opened with pyserial (one end of a
+    ``socat`` pair, a USB adapter wired to a board's HIL port). ``pty_link``:
+    the plant creates a pty pair itself, keeps the master (and the slave
+    open, so reads block instead of failing while no autopilot is attached),
+    sets the line raw and links ``pty_link`` to the slave device, as udev's
+    ``/dev/serial/by-id`` names do; the autopilot opens ``pty_link``.
+    :meth:`unplug` closes the plant's side (and removes the link, as a USB
+    unplug removes the device), :meth:`replug` makes a new one at the same
+    path. The baud rate is the device's (a pty ignores it).
+    """
+
+    def __init__(self, device: str | None = None, baud: int = 921600, pty_link: str | None = None) -> None:
+        if (device is None) == (pty_link is None):
+            raise ValueError("give a serial device or a pty link path, not both")
+        self.device, self.baud, self.pty_link = device, int(baud), pty_link
+        self._fd = -1
+        self._slave = -1
+        self._ser = None
+        self.plugged = False
+
+    def describe(self) -> str:
+        return f"pty {self.pty_link}" if self.pty_link else f"serial:{self.device}:{self.baud}"
+
+    def open(self) -> None:
+        if self.pty_link:
+            import tty
+
+            master, slave = os.openpty()
+            tty.setraw(slave)  # binary frames: no echo, no CR/LF translation
+            tmp = f"{self.pty_link}.tmp{os.getpid()}"
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
+            os.symlink(os.ttyname(slave), tmp)
+            os.replace(tmp, self.pty_link)
+            self._fd, self._slave = master, slave
+        else:
+            import serial
+
+            try:
+                self._ser = serial.Serial(self.device, self.baud, timeout=0, write_timeout=0)
+            except serial.SerialException as exc:
+                raise OSError(f"cannot open {self.describe()}: {exc}") from None
+            self._fd = self._ser.fileno()
+        self.plugged = True
+
+    def fileno(self) -> int:
+        return self._fd
+
+    def readable(self, timeout_s: float) -> bool:
+        r, _, _ = select.select([self._fd], [], [], timeout_s)
+        return bool(r)
+
+    def recv(self, n: int) -> bytes:
+        try:
+            return os.read(self._fd, n)
+        except BlockingIOError:
+            return b""
+        except OSError:  # EIO: nobody on the other side of a device (not of our own pty)
+            return b""
+
+    def sendall(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            try:
+                view = view[os.write(self._fd, view):]
+            except BlockingIOError:
+                select.select([], [self._fd], [], 0.1)
+            except OSError:
+                return  # nobody listening: the frame is re-sent when the autopilot speaks
+
+    def unplug(self) -> None:
+        if self.pty_link and os.path.lexists(self.pty_link):
+            os.unlink(self.pty_link)
+        self.close()
+
+    def replug(self) -> None:
+        self.open()
+
+    def close(self) -> None:
+        if self._ser is not None:
+            self._ser.close()
+            self._ser = None
+        else:
+            for fd in (self._fd, self._slave):
+                if fd >= 0:
+                    os.close(fd)
+        self._fd = self._slave = -1
+        self.plugged = False
+
+
 class VehicleEndpoint:
-    """One World, its simulator port, and its frame codec."""
+    """One World, its simulator port (TCP, or a :class:`SerialPort`), and its frame codec."""
 
     def __init__(self, world: World, sensor_rate_hz: float, port: int, host: str, sysid: int,
-                 truth_rate_hz: float) -> None:
+                 truth_rate_hz: float, serial: SerialPort | None = None,
+                 battery_rate_hz: float = BATTERY_RATE_HZ) -> None:
         if not (math.isfinite(sensor_rate_hz) and sensor_rate_hz > 0):
             raise ValueError(f"sensor_rate_hz must be > 0, got {sensor_rate_hz!r}")
         self.world, self.port, self.host, self.sysid = world, port, host, sysid
         self.dt_s = 1.0 / sensor_rate_hz
         self.dt_us = int(round(self.dt_s * 1e6))
         self.truth_every = max(1, int(round(sensor_rate_hz / truth_rate_hz)))
+        self.battery_every = max(1, int(round(sensor_rate_hz / battery_rate_hz))) if battery_rate_hz > 0 else 0
         self.n_act = len(world.vehicle.section("actuators", "names"))
         self.idle = [0.0] * self.n_act
         self.writer = hil.FrameWriter(sysid, _SIM_COMPID)
         self.reader = hil.FrameReader()
-        self.sock: socket.socket | None = None
+        self.serial = serial
+        self.sock = None  # a TCP socket, or the SerialPort
         self.listener: socket.socket | None = None
         self.k = 0  # steps done
         self.frame = b""  # the packed messages of step k, ready to send
         self.controls = None  # latest actuator fields (free-run)
+        self.unplug_requested = False  # set by the plant's SIGUSR1 (serial: simulated unplug)
+        self.replug_requested = False  # SIGUSR2
+        self.resends = 0
 
     @property
     def next_t_us(self) -> int:
         return self.k * self.dt_us
 
+    def describe(self) -> str:
+        return self.serial.describe() if self.serial else f"tcp:{self.host}:{self.port}"
+
     def listen(self) -> None:
+        if self.serial is not None:
+            self.serial.open()
+            self.sock = self.serial
+            return
         ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         ls.bind((self.host, self.port))
@@ -90,24 +199,62 @@ class VehicleEndpoint:
         self.listener = ls
 
     def accept(self) -> tuple:
-        sock, peer = self.listener.accept()
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.sock = sock
+        if self.serial is None:
+            sock, peer = self.listener.accept()
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self.sock = sock
+        else:
+            peer = (self.serial.describe(), 0)
         # PX4 convention: the autopilot speaks first (a HEARTBEAT).
-        while not any(mid == mavlink2.MAVLINK_MSG_ID_HEARTBEAT for mid, _ in self._recv()):
-            pass
+        self._wait_heartbeat()
         self.pack()
         return peer
 
-    def _recv(self) -> list:
+    def _wait_heartbeat(self) -> None:
+        while not any(mid == hil.HEARTBEAT_ID for mid, _ in self._recv(resend=False)):
+            pass
+
+    def _recv(self, resend: bool = True) -> list:
+        if self.serial is not None:
+            return self._recv_serial(resend)
         try:
             data = self.sock.recv(65536)
         except ConnectionError:
             data = b""
         if not data:
-            raise AutopilotGone(f"autopilot of sysid {self.sysid} (tcp:{self.host}:{self.port}) "
+            raise AutopilotGone(f"autopilot of sysid {self.sysid} ({self.describe()}) "
                                 f"closed the simulator connection")
         return self.reader.feed(data)
+
+    def _recv_serial(self, resend: bool) -> list:
+        """Serial: a UART has no hang-up and can lose a frame, so while waiting the
+        current frame is re-sent every :data:`SERIAL_RESEND_S` of silence and at
+        once when the autopilot says HEARTBEAT again (it reconnected)."""
+        port = self.serial
+        if self.unplug_requested:
+            self._unplug()
+        if not port.readable(SERIAL_RESEND_S):
+            if resend and self.frame:
+                self.resends += 1
+                port.sendall(self.frame)
+            return []
+        msgs = self.reader.feed(port.recv(65536))
+        if resend and self.frame and any(mid == hil.HEARTBEAT_ID for mid, _ in msgs):
+            port.sendall(self.frame)
+        return msgs
+
+    def _unplug(self) -> None:
+        """Simulated USB unplug: close our side until SIGUSR2, then wait for the autopilot."""
+        self.unplug_requested = self.replug_requested = False
+        print(f"plant: sysid {self.sysid}: {self.serial.describe()} unplugged at t = {self.next_t_us * 1e-6:.2f} s",
+              file=sys.stderr, flush=True)
+        self.serial.unplug()
+        while not self.replug_requested:
+            time.sleep(0.02)  # process I/O, not the simulation: sim time stands still
+        self.replug_requested = False
+        self.serial.replug()
+        self.reader = hil.FrameReader()
+        print(f"plant: sysid {self.sysid}: {self.serial.describe()} plugged in again", file=sys.stderr, flush=True)
 
     def pack(self) -> None:
         """Sample the sensors at step ``k`` and pack its frames (sensor last)."""
@@ -118,6 +265,9 @@ class VehicleEndpoint:
             parts.append(hil.gps_frame(w, gps))
         if k % self.truth_every == 0:
             parts.append(w.message(truth_to_msg(world.truth, world.home)))
+        if self.battery_every and k % self.battery_every == 0:
+            b = world.battery_reading()
+            parts.append(w.message(hil.battery_to_msg(b.voltage_v, b.current_a, b.remaining_frac)))
         parts.append(w.sensor(imu))
         self.frame = b"".join(parts)
 
@@ -125,8 +275,15 @@ class VehicleEndpoint:
         self.sock.sendall(self.frame)
 
     def actuators(self) -> list:
-        """HIL_ACTUATOR_CONTROLS messages in what the socket has now (blocks until data arrives)."""
-        return [m for mid, m in self._recv() if mid == hil.HIL_ACTUATOR_CONTROLS_ID]
+        """HIL_ACTUATOR_CONTROLS messages in what the socket has now (blocks until data arrives).
+
+        On a serial link only answers to the current step count: a late answer
+        to a re-sent frame must not be taken for the next step's.
+        """
+        acts = [m for mid, m in self._recv() if mid == hil.HIL_ACTUATOR_CONTROLS_ID]
+        if self.serial is not None:
+            acts = [m for m in acts if m.time_usec == self.next_t_us]
+        return acts
 
     def step(self, msg) -> None:
         """Advance the world one step with ``msg`` (HIL_ACTUATOR_CONTROLS) or idle, then pack."""
@@ -168,7 +325,7 @@ class PlantServer:
 
     def __init__(self, worlds, sensor_rate_hz, ports, host: str = "127.0.0.1", speedup: float = 1.0,
                  truth_rate_hz: float = 10.0, lockstep: bool = True, duration_s: float = math.inf,
-                 log=sys.stderr, sysids: list[int] | None = None) -> None:
+                 log=sys.stderr, sysids: list[int] | None = None, serial: SerialPort | None = None) -> None:
         worlds = [worlds] if isinstance(worlds, World) else list(worlds)
         n = len(worlds)
         rates = [sensor_rate_hz] * n if isinstance(sensor_rate_hz, (int, float)) else list(sensor_rate_hz)
@@ -179,7 +336,9 @@ class PlantServer:
                              f"{len(ports)} ports, {len(sysids)} sysids")
         if not (math.isfinite(speedup) and speedup >= 0):
             raise ValueError(f"speedup must be >= 0 (0 = flat out), got {speedup!r}")
-        self.vehicles = [VehicleEndpoint(w, r, p, host, s, truth_rate_hz)
+        if serial is not None and n != 1:
+            raise ValueError(f"a serial plant link serves one vehicle, not {n}")
+        self.vehicles = [VehicleEndpoint(w, r, p, host, s, truth_rate_hz, serial=serial)
                          for w, r, p, s in zip(worlds, rates, ports, sysids)]
         self.speedup, self.lockstep, self.duration_s, self.log = speedup, lockstep, duration_s, log
         self.t_us = 0
@@ -193,11 +352,15 @@ class PlantServer:
         for v in self.vehicles:
             v.listen()
             print(f"plant: {v.world.vehicle.name} (sysid {v.sysid}) simulator listening on "
-                  f"tcp:{v.host}:{v.port}", file=self.log, flush=True)
+                  f"{v.describe()}", file=self.log, flush=True)
 
     def accept(self) -> None:
         """Accept every vehicle's autopilot, in whatever order they connect."""
-        waiting = {v.listener.fileno(): v for v in self.vehicles}
+        for v in self.vehicles:
+            if v.serial is not None:
+                v.accept()
+                print(f"plant: autopilot of sysid {v.sysid} spoke on {v.describe()}", file=self.log, flush=True)
+        waiting = {v.listener.fileno(): v for v in self.vehicles if v.serial is None}
         while waiting:
             ready, _, _ = select.select(list(waiting), [], [])
             for fd in ready:
@@ -266,6 +429,16 @@ class PlantServer:
                 by_fd[fd].controls = acts[-1]
         for v in due:
             v.step(v.controls)
+
+    def request_unplug(self) -> None:
+        """Simulate unplugging every serial link (signal-safe: sets a flag the wait loop reads)."""
+        for v in self.vehicles:
+            if v.serial is not None:
+                v.unplug_requested = True
+
+    def request_replug(self) -> None:
+        for v in self.vehicles:
+            v.replug_requested = True
 
     @property
     def steps(self) -> int:

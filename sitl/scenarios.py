@@ -128,6 +128,56 @@ _add(Scenario(
 ))
 
 
+# ArduPilot's GPSGlitchLoiter offsets (deg of latitude/longitude), here in metres at CMAC.
+_GLITCH_LAT_DEG = (0.0002996, 0.0006958, 0.0009431, 0.0009991, 0.0009444, 0.0007716, 0.0006221)
+_GLITCH_LON_DEG = (0.0000717, 0.0000912, 0.0002761, 0.0002626, 0.0002807, 0.0002049, 0.0001304)
+GLITCH_START_S, GLITCH_STEP_S, GLITCH_LEN_S = 15.0, 2.0, 30.0
+
+
+def glitch_sequence(start_s: float = GLITCH_START_S, step_s: float = GLITCH_STEP_S,
+                    length_s: float = GLITCH_LEN_S) -> tuple[dict[str, Any], ...]:
+    """GPS jumps of 33-115 m (ArduPilot's GPSGlitchLoiter pattern, cycled), a new one every
+    ``step_s`` from ``start_s`` for ``length_s`` seconds; then GPS is clean again."""
+    n = int(round(length_s / step_s))
+    m_per_deg_lat, m_per_deg_lon = 110_950.0, 92_000.0  # about 35 deg S
+    return tuple(dict(start_s=start_s + i * step_s, duration_s=step_s,
+                      offset_ned_m=(_GLITCH_LAT_DEG[i % 7] * m_per_deg_lat,
+                                    _GLITCH_LON_DEG[i % 7] * m_per_deg_lon, 0.0)) for i in range(n))
+
+
+_add(Scenario(
+    "gps-glitch", "helicopter", 75.0,
+    "Hover in LOITER at 10 m; from t = 15 s for 30 s the GPS position jumps 33-115 m (a new jump "
+    "every 2 s, ArduPilot's GPSGlitchLoiter pattern), GPS velocity stays good. The estimator's gate "
+    "must reject every jump (EST_GLITCH_T 40 s > the glitch, else the filter resets onto it) and "
+    "hold on GPS velocity; scored from t = 12 s: within 10 m and +/-2 deg for the 30 s, then resumes.",
+    start=_copter_hover_start(),
+    sensors={"gps_glitches": glitch_sequence()},
+    script=((0.0, "params", {"EST_GLITCH_T": 40.0}), (0.0, "arm", {}), (0.0, "mode", {"mode": COPTER_LOITER})),
+    measure_from_s=12.0,
+))
+_add(Scenario(
+    "geofence", "helicopter", 100.0,
+    "LOITER at 10 m with a 15 m cylinder fence about home (FENCE_ALT_MAX_M 30 m); CIRCLE from "
+    "t = 5 s flies a 10 m circle about the point 10 m ahead, out to 20 m from home: the breach "
+    "must switch to RTL, which flies home and lands.",
+    start=_copter_hover_start(),
+    script=((0.0, "params", {"FENCE_ENABLE": 1.0, "FENCE_RADIUS_M": 15.0, "FENCE_ALT_MAX_M": 30.0}),
+            (0.0, "arm", {}), (0.0, "mode", {"mode": COPTER_LOITER}), (5.0, "mode", {"mode": COPTER_CIRCLE})),
+    measure_from_s=5.0,
+))
+_add(Scenario(
+    "geofence", "fixed_wing", 240.0,
+    "Waypoint flight at 120 m with a 500 m cylinder fence about home: the first leg (600 m north) "
+    "breaches it and the wing must switch to RTL and loiter over home.",
+    start={"airborne": True, "alt_m": 120.0},
+    mission=_wing_waypoint_mission(laps=1),
+    script=((0.0, "params", {"FENCE_ENABLE": 1.0, "FENCE_RADIUS_M": 500.0, "FENCE_ALT_MAX_M": 300.0}),
+            (0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_AUTO})),
+    measure_from_s=0.0,
+))
+
+
 def sysid_script(channels, hold_mode: int, sysid_mode: int, sid: dict[str, float],
                  start_s: float = 10.0, rest_s: float = 5.0):
     """(script, end time s): from ``start_s``, for each ``(channel, amplitude)`` set the

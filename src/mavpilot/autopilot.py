@@ -27,7 +27,7 @@ import numpy as np
 
 from mavpilot.commander.commander import Commander
 from mavpilot.commander.modes import SYSTEMID_MODE
-from mavpilot.commander.status import SEV_INFO, SEV_WARNING, CommanderStatus, GcsLinkStatus
+from mavpilot.commander.status import SEV_INFO, SEV_WARNING, BatteryStatus, CommanderStatus, GcsLinkStatus
 from mavpilot.estimation import Estimator
 from mavpilot.laws import make_law
 from mavpilot.models import VehicleConfig
@@ -176,6 +176,8 @@ class Autopilot:
         self.excitation = ExcitationStage(self.params, *vehicle.actuator_limits())
         self.injection: tuple[int, float] | None = None
         self.flight_log = flight_log
+        self.battery: BatteryStatus | None = None  # latest reading (telemetry and the commander)
+        self.battery_current_a = float("nan")
 
     def attach_flight_log(self, flight_log) -> None:
         """Log every following tick to ``flight_log`` (None detaches)."""
@@ -185,6 +187,14 @@ class Autopilot:
     def on_gps(self, sample: GpsSample) -> None:
         self.last_gps = sample
         self.estimator.update_gps(sample)
+
+    def on_battery(self, battery: BatteryStatus, current_a: float = float("nan")) -> None:
+        """A battery reading (plant BATTERY_STATUS, or a board's): feeds the low-battery failsafe."""
+        if not isinstance(battery, BatteryStatus):
+            raise TypeError(f"on_battery needs a BatteryStatus, got {type(battery).__name__}")
+        self.battery = battery
+        self.battery_current_a = float(current_a)
+        self.commander.set_battery(battery)
 
     def on_sensor(self, sample: SensorSample, truth=None) -> ActuatorControls:
         """One control tick; returns the actuator commands to send to the plant.

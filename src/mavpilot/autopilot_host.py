@@ -18,7 +18,8 @@ changes a flight.
 
 ``host.json`` (written by the launcher): ``{"members": [{"index", "vehicle",
 "law", "home": [lat, lon, alt], "sim": "tcp:H:P", "outs": [ADDR, ...]}],
-"params": FILE|null, "tlog_dir": DIR|null, "signing_key": FILE|null}``;
+"params": FILE|null, "tlog_dir": DIR|null, "signing_key": FILE|null,
+"flight_log_dir": DIR|null}``;
 member ``index`` flies as sysid ``index + 1``. Exit codes: 0 on
 SIGTERM/SIGINT, 3 when the plant closes a simulator link, 2 bad spec.
 """
@@ -72,6 +73,33 @@ def open_links(outs: list[str], router: Router, sysid: int, clock, tlog_dir: str
     return tlogs
 
 
+class _SocketSim:
+    """Adapts a bare ``sim.sock`` (a connected socket) to the read/write interface."""
+
+    reconnects = False
+
+    def __init__(self, sim) -> None:
+        self._sim, self.sock, self.address = sim, sim.sock, getattr(sim, "address", "socket")
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def read(self) -> bytes:
+        try:
+            return self.sock.recv(65536)
+        except ConnectionError:
+            return b""
+
+    def write(self, data: bytes) -> None:
+        try:
+            self.sock.sendall(data)
+        except (BrokenPipeError, ConnectionError):
+            pass
+
+    def close(self) -> None:
+        self._sim.close()
+
+
 class HostedVehicle:
     """One autopilot, its ground-station interface and its simulator link.
 
@@ -79,57 +107,109 @@ class HostedVehicle:
     ----------
     autopilot : Autopilot
     sim : SimLink-like
-        Has ``sock`` (a connected, blocking TCP socket) and ``address``.
+        Has ``read()`` (bytes, ``b""`` = hung up), ``write(bytes)``,
+        ``fileno()``, ``address``, ``close()`` and ``reconnects`` (True:
+        ``reopen()`` after a hang-up, as :class:`mavpilot.process.SerialSimLink`);
+        or just ``sock`` (a connected socket) and ``address``.
     outs : list of str
         Ground-station link addresses.
     sysid : int
+    flight_log_dir : str or None
+        Write the full-rate flight log ``<tag>flight.tlog`` (or
+        ``sysid<N>.flight.tlog``) here, flushed every second of sim time.
     """
 
     def __init__(self, autopilot: Autopilot, sim, outs: list[str], sysid: int,
-                 tlog_dir: str | None = None, signing_key: str | None = None, tag: str = "") -> None:
-        self.ap, self.sim, self.sysid = autopilot, sim, sysid
+                 tlog_dir: str | None = None, signing_key: str | None = None, tag: str = "",
+                 flight_log_dir: str | None = None) -> None:
+        self.ap, self.sysid = autopilot, sysid
+        self.sim = sim if hasattr(sim, "read") else _SocketSim(sim)
         self.router = Router(sysid, 1)
         self.tlogs = open_links(outs, self.router, sysid, self.now_us, tlog_dir, signing_key, tag)
         self.gcs = GcsInterface(autopilot, self.router, sysid)
-        self.sock = sim.sock
         self.writer = hil.FrameWriter(sysid, 1)
         self.reader = hil.FrameReader()
         self.t_us = 0
+        self._last_sensor_us = -1
+        self._last_gps_us = -1
+        self._answer = b""  # the last HIL_ACTUATOR_CONTROLS frame, re-sent for a repeated sample
+        self.flight_log = None
+        if flight_log_dir:
+            self.flight_log = open_flight_log(flight_log_dir, autopilot, sysid, tag or f"sysid{sysid}.")
+            autopilot.attach_flight_log(self.flight_log)
 
     def now_us(self) -> int:
         return self.ap.state.timestamp_us if self.ap.state is not None else 0
 
     def hello(self) -> None:
         """PX4 convention: the autopilot speaks first, with a HEARTBEAT."""
-        self.sock.sendall(self.writer.message(self.gcs.telemetry.heartbeat()))
+        self.sim.write(self.writer.message(self.gcs.telemetry.heartbeat()))
 
     def serve(self) -> bool:
-        """Read the simulator socket once and act on it; True if a control tick ran."""
-        try:
-            data = self.sock.recv(65536)
-        except ConnectionError:
-            data = b""
+        """Read the simulator link once and act on it; True if a control tick ran."""
+        data = self.sim.read()
         if not data:
-            raise PlantGone(f"sysid {self.sysid}: the plant closed the simulator link {self.sim.address}")
+            if not self.sim.reconnects:
+                raise PlantGone(f"sysid {self.sysid}: the plant closed the simulator link {self.sim.address}")
+            self._reconnect()
+            return False
         ticked = False
         ap = self.ap
         for mid, f in self.reader.feed(data):
             if mid == hil.HIL_SENSOR_ID:
+                if f.time_usec <= self._last_sensor_us:
+                    # A sample we already answered (the plant re-sent it after a lost
+                    # answer or a reconnect): answer again, do not tick twice.
+                    self.sim.write(self._answer)
+                    continue
                 controls = ap.on_sensor(hil.msg_to_sensor(f))
-                self.sock.sendall(self.writer.actuators(controls))
+                self._answer = self.writer.actuators(controls)
+                self.sim.write(self._answer)
+                self._last_sensor_us = f.time_usec
                 self.t_us = controls.timestamp_us
                 ticked = True
             elif mid == hil.HIL_GPS_ID:
-                ap.on_gps(hil.msg_to_gps(f))
+                if f.time_usec > self._last_gps_us:  # a re-sent frame repeats its fix: fuse it once
+                    self._last_gps_us = f.time_usec
+                    ap.on_gps(hil.msg_to_gps(f))
             elif mid == _TRUTH_ID:
                 self.gcs.telemetry.truth = f
+            elif mid == hil.BATTERY_STATUS_ID:
+                ap.on_battery(*hil.msg_to_battery(f, self.t_us))
         return ticked
+
+    def _reconnect(self) -> None:
+        t_s = self.t_us * 1e-6
+        print(f"autopilot: sysid {self.sysid}: plant link {self.sim.address} hung up at t = {t_s:.2f} s; "
+              f"reopening", file=sys.stderr, flush=True)
+        if self.flight_log is not None:
+            self.flight_log.flush()
+        self.sim.reopen()
+        self.reader = hil.FrameReader()  # drop a frame cut in half by the unplug
+        self.hello()
+        print(f"autopilot: sysid {self.sysid}: plant link {self.sim.address} back", file=sys.stderr, flush=True)
 
     def close(self) -> None:
         for t in self.tlogs:
             t.close()
+        if self.flight_log is not None:
+            self.flight_log.close()
         self.router.close()
         self.sim.close()
+
+
+def open_flight_log(directory: str, autopilot: Autopilot, sysid: int, tag: str):
+    """A FlightLogWriter for ``autopilot`` at ``directory/<tag>flight.tlog`` (throttle channel, home)."""
+    from mavpilot.flightlog import FlightLogWriter
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    names = list(autopilot.vehicle.section("actuators", "names"))
+    thr = next((names.index(n) for n in ("throttle", "d_col") if n in names), None)
+    lo, hi = autopilot.vehicle.actuator_limits()
+    rng = (float(lo[thr]), float(hi[thr])) if thr is not None else (0.0, 1.0)
+    return FlightLogWriter(d / f"{tag}flight.tlog", source_system=sysid, throttle_channel=thr,
+                           throttle_range=rng, home=autopilot.home)
 
 
 def run_host(vehicles: list[HostedVehicle]) -> None:
@@ -141,13 +221,24 @@ def run_host(vehicles: list[HostedVehicle]) -> None:
         while True:
             if v.serve():
                 v.gcs.tick(v.t_us)
-    by_fd = {v.sock.fileno(): v for v in vehicles}
+    by_fd = {v.sim.fileno(): v for v in vehicles}
     poller = select.epoll()
     try:
         for fd in by_fd:
             poller.register(fd, select.EPOLLIN)
         while True:
-            ticked = [v for v in (by_fd[fd] for fd, _ in poller.poll()) if v.serve()]
+            ticked = []
+            for fd, _ in poller.poll():
+                v = by_fd.get(fd)
+                if v is None:
+                    continue
+                if v.serve():
+                    ticked.append(v)
+                if v.sim.fileno() != fd:  # a serial link reopened on a new descriptor
+                    poller.unregister(fd)
+                    del by_fd[fd]
+                    by_fd[v.sim.fileno()] = v
+                    poller.register(v.sim.fileno(), select.EPOLLIN)
             for v in ticked:
                 v.gcs.tick(v.t_us)
     finally:
@@ -155,7 +246,7 @@ def run_host(vehicles: list[HostedVehicle]) -> None:
 
 
 def build_vehicle(member: dict, params_file: str | None, tlog_dir: str | None, signing_key: str | None,
-                  sim_factory) -> HostedVehicle:
+                  sim_factory, flight_log_dir: str | None = None) -> HostedVehicle:
     """A HostedVehicle from one spec member (see the module docstring)."""
     vehicle = load_vehicle(member["vehicle"])
     home = GeoOrigin(*member["home"]) if member.get("home") else DEFAULT_HOME
@@ -169,11 +260,12 @@ def build_vehicle(member: dict, params_file: str | None, tlog_dir: str | None, s
         params.load(params_file, strict=False)
     sim = sim_factory(member["sim"], sysid)
     tag = f"sysid{sysid}_"
-    return HostedVehicle(ap, sim, list(member.get("outs", [])), sysid, tlog_dir, signing_key, tag)
+    return HostedVehicle(ap, sim, list(member.get("outs", [])), sysid, tlog_dir, signing_key, tag,
+                         flight_log_dir=flight_log_dir)
 
 
 def main(argv=None) -> int:
-    from mavpilot.process import SimLink
+    from mavpilot.process import open_sim_link
 
     p = argparse.ArgumentParser(prog="python -m mavpilot.autopilot_host", description=__doc__.splitlines()[0])
     p.add_argument("--spec", required=True, metavar="FILE.json")
@@ -189,7 +281,8 @@ def main(argv=None) -> int:
         spec = json.loads(Path(args.spec).read_text())
         for m in spec["members"]:
             vehicles.append(build_vehicle(m, spec.get("params"), spec.get("tlog_dir"), spec.get("signing_key"),
-                                          lambda addr, sysid: SimLink(addr, sysid, connect_attempts=600)))
+                                          lambda addr, sysid: open_sim_link(addr, sysid, connect_attempts=600),
+                                          spec.get("flight_log_dir")))
     except (CliError, VehicleFileError, ParamError, KeyError, OSError, ValueError) as exc:
         print(f"autopilot host: error: {exc}", file=sys.stderr, flush=True)
         for v in vehicles:

@@ -88,6 +88,11 @@ def _add_sitl(sub) -> None:
     p.add_argument("--params", default=None, metavar="FILE", help="parameter file to load at start")
     p.add_argument("--tlog-dir", default=None, metavar="DIR", help="write one .tlog per ground-station link here")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key for ground-station links")
+    p.add_argument("--flight-log", default=None, metavar="DIR",
+                   help="write each vehicle's full-rate flight log (.tlog, flushed every sim second) here")
+    p.add_argument("--sim-pty", action="store_true",
+                   help="run the simulator link over a pseudo-terminal at 921600 baud (as a board's serial HIL "
+                        "link) instead of TCP; one vehicle only")
     p.add_argument("--verbose", "-v", action="store_true", help="echo both processes' logs")
     p.set_defaults(func=_handler("mavpilot.sitl_launcher:main"))
 
@@ -101,6 +106,10 @@ def _add_world_options(p) -> None:
                    help="heli default: ground; wing: airborne (hand launch)")
     p.add_argument("--alt", type=float, default=None, help="airborne start altitude above home (m)")
     p.add_argument("--no-noise", action="store_true", help="perfect sensors")
+    p.add_argument("--battery-start", type=float, default=None, metavar="FRAC",
+                   help="battery state of charge at start, 0..1 (e.g. 0.22 to test the low-battery failsafe)")
+    p.add_argument("--gps-glitch", action="append", default=[], metavar="T:N:E[:DUR]",
+                   help="GPS position jump of N m north, E m east from T s for DUR s (default 30); repeatable")
 
 
 def _add_autopilot(sub) -> None:
@@ -119,6 +128,8 @@ def _add_autopilot(sub) -> None:
     p.add_argument("--params", default=None, metavar="FILE", help="parameter file to load at start")
     p.add_argument("--tlog-dir", default=None, metavar="DIR", help="write one .tlog per ground-station link here")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key for ground-station links")
+    p.add_argument("--flight-log", default=None, metavar="DIR",
+                   help="write the full-rate flight log (sysid<N>.flight.tlog, flushed every sim second) here")
     p.set_defaults(func=_handler("mavpilot.process:main"))
 
 

@@ -1,11 +1,17 @@
 """``mavpilot autopilot``: the autopilot process.
 
-Connects to the plant (a SITL simulator over TCP, PX4 convention), opens
+Connects to the plant (a SITL simulator over TCP, PX4 convention, or a
+flight board / a plant on a serial device, ``--sim serial:DEVICE:BAUD``), opens
 the ground-station links, and runs one control tick per HIL_SENSOR: the
 sensor sample's ``time_usec`` is the only clock. After each tick it answers
 HIL_ACTUATOR_CONTROLS at once (lockstep latency first), then serves the
 ground stations for that tick. The loop is the autopilot host's
 (:mod:`mavpilot.autopilot_host`) with one vehicle.
+
+A serial plant link that hangs up (a USB unplug) is reopened without
+restarting (:class:`SerialSimLink`); a TCP one that closes means the plant
+process ended. ``--flight-log DIR`` writes the full-rate flight log
+(``sysid<N>.flight.tlog``, :class:`mavpilot.flightlog.FlightLogWriter`).
 
 Exit codes: 0 on SIGTERM/SIGINT; 3 when the plant closes the simulator
 link (reported on stderr with the simulation time); 2 for bad arguments.
@@ -13,12 +19,12 @@ link (reported on stderr with the simulation time); 2 for bad arguments.
 
 from __future__ import annotations
 
+import os
+import select
 import signal
 import socket
 import sys
 import time
-
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavpilot.autopilot import Autopilot
 from mavpilot.autopilot_host import EXIT_PLANT_GONE, HostedVehicle, PlantGone, run_host
@@ -27,7 +33,7 @@ from mavpilot.models import load_vehicle
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
 from mavpilot.params import ParamStore
 
-__all__ = ["EXIT_PLANT_GONE", "PlantGone", "SimLink", "main", "parse_home"]
+__all__ = ["EXIT_PLANT_GONE", "PlantGone", "SerialSimLink", "SimLink", "main", "open_sim_link", "parse_home"]
 
 
 def parse_home(text: str | None) -> GeoOrigin:
@@ -43,18 +49,22 @@ def parse_home(text: str | None) -> GeoOrigin:
 
 
 class SimLink:
-    """The plant link: a blocking TCP client that yields the plant's messages.
+    """The plant link over TCP: a blocking client that yields the plant's bytes.
 
     Blocking is right here: in lockstep nothing can happen until the plant
     sends the next sensor sample. Connecting retries for a while at start
     (the plant may still be binding); that is process start-up, not flight.
+    A closed TCP link is final (the plant process ended): :meth:`read`
+    returns ``b""`` and the host reports the plant gone.
     """
+
+    reconnects = False
 
     def __init__(self, address: str, sysid: int, connect_attempts: int = 100) -> None:
         kind, _, rest = address.partition(":")
         host, _, port = rest.rpartition(":")
         if kind != "tcp" or not host or not port.isdigit():
-            raise CliError(f"--sim must be tcp:HOST:PORT, got {address!r}")
+            raise CliError(f"--sim must be tcp:HOST:PORT or serial:DEVICE:BAUD, got {address!r}")
         self.address = address
         for attempt in range(connect_attempts):
             try:
@@ -65,20 +75,130 @@ class SimLink:
                     raise CliError(f"cannot connect to the plant at {address}") from None
                 time.sleep(0.1)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
-        self._parser = mavlink2.MAVLink(None)
 
-    def send(self, msg) -> None:
-        self.sock.sendall(msg.pack(self._mav))
+    def fileno(self) -> int:
+        return self.sock.fileno()
 
-    def recv(self) -> list:
-        data = self.sock.recv(65536)
-        if not data:
-            raise PlantGone("the plant closed the simulator link")
-        return self._parser.parse_buffer(data) or []
+    def read(self) -> bytes:
+        """What the plant sent (blocks until something arrives); ``b""`` when it closed."""
+        try:
+            return self.sock.recv(65536)
+        except ConnectionError:
+            return b""
+
+    def write(self, data: bytes) -> None:
+        try:
+            self.sock.sendall(data)
+        except (BrokenPipeError, ConnectionError):
+            pass  # the next read reports the closed link
 
     def close(self) -> None:
         self.sock.close()
+
+
+class SerialSimLink:
+    """The plant link to a flight board (or a plant on a pty) over a serial device.
+
+    pyserial opens and configures the port (raw, ``baud``); reads then go
+    to its descriptor in blocks (``select`` + ``os.read`` of up to 64 KiB,
+    never byte by byte). A hang-up (EIO, or end-of-file on a pty whose
+    other side closed, as after a USB unplug) makes :meth:`read` return
+    ``b""``; the host then calls :meth:`reopen`, which retries the device
+    path every ``retry_s`` wall seconds until it is back. Waiting for a
+    device is I/O, not flight: simulation time stands still meanwhile
+    because no sensor sample arrives.
+    """
+
+    reconnects = True
+
+    def __init__(self, device: str, baud: int, retry_s: float = 0.1, wait_s: float = 10.0) -> None:
+        if not device:
+            raise CliError("--sim serial:DEVICE:BAUD needs a device path")
+        if not (isinstance(baud, int) and baud > 0):
+            raise CliError(f"--sim serial baud must be a positive integer, got {baud!r}")
+        self.device, self.baud, self.retry_s = device, baud, float(retry_s)
+        self.address = f"serial:{device}:{baud}"
+        self._ser = None
+        self._lost = False
+        self.reopens = 0
+        if not self._open():
+            # Start-up: the board (or the plant's pty) may still be appearing.
+            for _ in range(max(1, int(wait_s / self.retry_s))):
+                time.sleep(self.retry_s)
+                if self._open():
+                    break
+            else:
+                raise CliError(f"cannot open the plant serial device {device!r}")
+
+    def _open(self) -> bool:
+        import serial
+
+        try:
+            self._ser = serial.Serial(self.device, self.baud, timeout=0, write_timeout=0)
+        except (ValueError, OverflowError) as exc:
+            raise CliError(f"{self.address}: {exc}") from None
+        except (serial.SerialException, OSError):
+            self._ser = None
+            return False
+        self._lost = False
+        return True
+
+    def fileno(self) -> int:
+        return self._ser.fileno()
+
+    def read(self) -> bytes:
+        if self._ser is None or self._lost:
+            return b""
+        fd = self._ser.fileno()
+        try:
+            select.select([fd], [], [])
+            return os.read(fd, 65536)  # empty after readable = hang-up
+        except OSError:  # EIO: the other side is gone
+            return b""
+
+    def write(self, data: bytes) -> None:
+        if self._ser is None or self._lost:
+            return
+        fd = self._ser.fileno()
+        view = memoryview(data)
+        try:
+            while view:
+                try:
+                    n = os.write(fd, view)
+                except BlockingIOError:
+                    select.select([], [fd], [], 1.0)
+                    continue
+                view = view[n:]
+        except OSError:
+            self._lost = True
+
+    def reopen(self) -> None:
+        """Close the dead descriptor and wait until the device path opens again."""
+        self._close_port()
+        while not self._open():
+            time.sleep(self.retry_s)
+        self.reopens += 1
+
+    def _close_port(self) -> None:
+        if self._ser is not None:
+            try:
+                self._ser.close()
+            except OSError:
+                pass
+        self._ser = None
+
+    def close(self) -> None:
+        self._close_port()
+
+
+def open_sim_link(address: str, sysid: int, connect_attempts: int = 100):
+    """The plant link ``address``: ``tcp:HOST:PORT`` (SITL) or ``serial:DEVICE:BAUD`` (a board)."""
+    if address.startswith("serial:"):
+        device, _, baud = address[len("serial:"):].rpartition(":")
+        if not baud.isdigit():
+            raise CliError(f"--sim must be serial:DEVICE:BAUD, got {address!r}")
+        return SerialSimLink(device, int(baud))
+    return SimLink(address, sysid, connect_attempts)
 
 
 def main(args) -> int:
@@ -97,8 +217,9 @@ def main(args) -> int:
     outs = list(args.out)
     if args.serial:
         outs.append(f"serial:{args.serial}:{args.baud}")
-    sim = SimLink(args.sim, sysid)
-    v = HostedVehicle(ap, sim, outs, sysid, args.tlog_dir, args.signing_key)
+    sim = open_sim_link(args.sim, sysid)
+    v = HostedVehicle(ap, sim, outs, sysid, args.tlog_dir, args.signing_key,
+                      flight_log_dir=getattr(args, "flight_log", None))
 
     def _stop(signum, _frame):
         raise SystemExit(0)

@@ -17,7 +17,14 @@ Ports follow what ArduPilot and PX4 SITL users expect, offset per instance:
 
 Supervision is process management, not flight code, so it may use the wall
 clock: it polls the children, and when either exits it stops the other and
-reports why. Ctrl-C / SIGTERM stop both (by PID) and exit 0.
+reports why (the child that died first, with its last words; a
+SIGKILLed child says nothing, so its signal is the reason) and exits with
+that child's code, or 1 for a killed one. Ctrl-C / SIGTERM stop both (by
+PID) and exit 0.
+
+``--sim-pty`` runs the simulator link over a pseudo-terminal pair at
+921600 baud (the plant's ``--pty``, the autopilot's ``--sim serial:``),
+the path a flight board's serial HIL link takes.
 """
 
 from __future__ import annotations
@@ -94,18 +101,20 @@ def plant_argv(args, instance: int, sim_port: int) -> list[str]:
             "--speedup", str(args.speedup), "--seed", str(args.seed + instance)]
     if args.home:
         argv += ["--home", args.home]
-    for opt in ("wind", "gusts", "turbulence", "gps_outage", "start", "alt"):
+    for opt in ("wind", "gusts", "turbulence", "gps_outage", "start", "alt", "battery_start"):
         value = getattr(args, opt, None)
         if value is not None:
             argv += [f"--{opt.replace('_', '-')}", str(value)]
+    for glitch in getattr(args, "gps_glitch", None) or []:
+        argv += ["--gps-glitch", glitch]
     if getattr(args, "no_noise", False):
         argv.append("--no-noise")
     return argv
 
 
-def autopilot_argv(args, instance: int, ports: InstancePorts) -> list[str]:
+def autopilot_argv(args, instance: int, ports: InstancePorts, sim: str | None = None) -> list[str]:
     argv = [sys.executable, "-m", "mavpilot.cli", "autopilot", "--vehicle", args.vehicle,
-            "--sim", f"tcp:127.0.0.1:{ports.sim_port}", "--sysid", str(args.sysid),
+            "--sim", sim or f"tcp:127.0.0.1:{ports.sim_port}", "--sysid", str(args.sysid),
             "--out", f"tcpin:0.0.0.0:{ports.tcp_port}"]
     if args.law:
         argv += ["--law", args.law]
@@ -113,18 +122,28 @@ def autopilot_argv(args, instance: int, ports: InstancePorts) -> list[str]:
         argv += ["--home", args.home]
     for out in ports.outs:
         argv += ["--out", out]
-    for opt in ("params", "tlog_dir", "signing_key"):
+    for opt in ("params", "tlog_dir", "signing_key", "flight_log"):
         value = getattr(args, opt, None)
         if value:
             argv += [f"--{opt.replace('_', '-')}", str(value)]
     return argv
 
 
+SIM_PTY_BAUD = 921600
+
+
 def _main_single(args) -> int:
     ports = instance_ports(args.instance, args.out, default_outs=not args.no_default_outs)
-    plant = _Child("plant", plant_argv(args, args.instance, ports.sim_port), echo=args.verbose)
+    p_argv, sim, workdir = plant_argv(args, args.instance, ports.sim_port), None, None
+    if getattr(args, "sim_pty", False):
+        # The plant creates the pty and links its board end here; the autopilot opens it.
+        workdir = Path(tempfile.mkdtemp(prefix="mavpilot_pty_"))
+        link = workdir / "board"
+        p_argv += ["--pty", str(link)]
+        sim = f"serial:{link}:{SIM_PTY_BAUD}"
+    plant = _Child("plant", p_argv, echo=args.verbose)
     time.sleep(0.3)  # let the plant bind before the autopilot connects (it retries anyway)
-    ap = _Child("autopilot", autopilot_argv(args, args.instance, ports), echo=args.verbose)
+    ap = _Child("autopilot", autopilot_argv(args, args.instance, ports, sim), echo=args.verbose)
     children = [plant, ap]
     print(f"mavpilot sitl: {args.vehicle} instance {args.instance} (sysid {args.sysid}), "
           f"speedup {args.speedup:g}, seed {args.seed}", flush=True)
@@ -133,7 +152,15 @@ def _main_single(args) -> int:
           f"--master=udpin:0.0.0.0:{GCS_UDP_PORT}), udp 127.0.0.1:{API_UDP_PORT_BASE + args.instance} "
           f"(MAVSDK udpin://0.0.0.0:{API_UDP_PORT_BASE + args.instance}), "
           f"tcp 127.0.0.1:{ports.tcp_port}", flush=True)
-    return supervise(children)
+    if sim:
+        print(f"  simulator link: {sim} (pseudo-terminal)", flush=True)
+    try:
+        return supervise(children)
+    finally:
+        if workdir is not None:
+            for f in workdir.iterdir():
+                f.unlink()
+            workdir.rmdir()
 
 
 def _describe_exit(rc: int) -> str:
@@ -213,6 +240,8 @@ def _main_team(args) -> int:
     from mavpilot.cli import CliError
     from mavpilot.sitl_team import split_hosts
 
+    if getattr(args, "sim_pty", False):
+        raise CliError("--sim-pty runs one vehicle; a team's simulator links are TCP")
     members = _team(args)
     n = len(members)
     n_hosts = args.hosts if args.hosts else min(n, os.cpu_count() or 1)
@@ -230,7 +259,8 @@ def _main_team(args) -> int:
     for h, idx in enumerate(split_hosts(n, n_hosts)):
         spec = {"members": [dict(members[i].to_dict(), sim=f"tcp:127.0.0.1:{SIM_PORT_BASE + base + i}",
                                  outs=_member_outs(args, base + i)) for i in idx],
-                "params": args.params, "tlog_dir": args.tlog_dir, "signing_key": args.signing_key}
+                "params": args.params, "tlog_dir": args.tlog_dir, "signing_key": args.signing_key,
+                "flight_log_dir": getattr(args, "flight_log", None)}
         path = workdir / f"host{h + 1}.json"
         path.write_text(json.dumps(spec))
         ids = f"{idx[0] + 1}" if len(idx) == 1 else f"{idx[0] + 1}-{idx[-1] + 1}"

@@ -29,7 +29,7 @@ class _FakeAutopilot:
         self.sock = socket.create_connection(("127.0.0.1", port))
         self.w, self.r = hil.FrameWriter(sysid, 1), hil.FrameReader()
         self.n_act = n_act
-        self.sensors, self.gps, self.truth = [], 0, 0
+        self.sensors, self.gps, self.truth, self.battery = [], 0, 0, []
         from pymavlink.dialects.v20 import ardupilotmega as m
         self.sock.sendall(self.w.message(m.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3)))
 
@@ -46,6 +46,8 @@ class _FakeAutopilot:
                     self.sock.sendall(self.w.actuators(ActuatorControls(s.timestamp_us, u, True)))
                 elif mid == hil.HIL_GPS_ID:
                     self.gps += 1
+                elif mid == hil.BATTERY_STATUS_ID:
+                    self.battery.append(hil.msg_to_battery(f, 0)[0])
                 else:
                     self.truth += 1
         self.sock.close()
@@ -74,6 +76,9 @@ def test_mixed_team_runs_each_vehicle_at_its_rate_on_one_clock():
     assert [t for t, _ in wing.sensors] == [k * 33_333 for k in range(61)]  # 60 * 33333 us < 2 s
     assert heli.gps >= 5 and wing.gps >= 5
     assert (heli.truth, wing.truth) == (20, 21)  # 10 Hz: every 5th heli step, every 3rd wing step
+    assert (len(heli.battery), len(wing.battery)) == (2, 3)  # 1 Hz of sim time: steps 0, 50 / 0, 30, 60
+    b0, b1 = heli.battery
+    assert 12.0 < b0.voltage_v < 12.7 and b0.remaining_frac == 1.0 and b1.voltage_v < b0.voltage_v
 
 
 def test_lockstep_flight_is_the_same_for_a_seed_and_differs_for_another():
@@ -114,3 +119,48 @@ def test_mismatched_ports_and_bad_speedup_are_refused():
         PlantServer([w, w], [50.0, 50.0], [5000])
     with pytest.raises(ValueError, match="speedup"):
         PlantServer(w, 50.0, 5000, speedup=-1)
+
+
+def test_serial_pty_plant_resends_a_lost_frame_and_ignores_a_stale_answer(tmp_path):
+    import os
+    import select
+
+    from pymavlink.dialects.v20 import ardupilotmega as m
+
+    from sitl.plant_server import SerialPort
+
+    link = str(tmp_path / "board")
+    srv = PlantServer(World(load_vehicle("heli"), seed=1), 50.0, 0, speedup=0, duration_s=0.19,
+                      serial=SerialPort(pty_link=link))
+    srv.listen()
+    assert os.path.islink(link)
+    ep, stepped = srv.vehicles[0], []
+    real_step = ep.step
+    ep.step = lambda msg: (stepped.append((ep.next_t_us, msg.time_usec)), real_step(msg))
+    result = {}
+    t = threading.Thread(target=lambda: result.setdefault("rc", (srv.accept(), srv.run())[1]))
+    t.start()
+    fd = os.open(link, os.O_RDWR | os.O_NOCTTY)
+    w, r = hil.FrameWriter(1, 1), hil.FrameReader()
+    os.write(fd, w.message(m.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3)))
+    seen = []
+    while t.is_alive() or select.select([fd], [], [], 0)[0]:
+        if not select.select([fd], [], [], 1.0)[0]:
+            continue
+        for mid, f in r.feed(os.read(fd, 65536)):
+            if mid != hil.HIL_SENSOR_ID:
+                continue
+            seen.append(f.time_usec)
+            if len(seen) == 1:
+                continue  # "lost": the plant must send it again after its silence timeout
+            u = np.zeros(4)
+            if len(seen) == 3:  # a late duplicate of the previous step's answer comes first
+                os.write(fd, w.actuators(ActuatorControls(f.time_usec - 20_000, u, True)))
+            os.write(fd, w.actuators(ActuatorControls(f.time_usec, u, True)))
+    t.join(10)
+    os.close(fd)
+    srv.close()
+    assert result["rc"] == 0
+    assert seen[:2] == [0, 0] and srv.vehicles[0].resends >= 1
+    assert sorted(set(seen)) == [k * 20_000 for k in range(10)], str(seen)  # every step, none skipped
+    assert stepped and all(t == answered for t, answered in stepped), stepped  # the stale one was ignored

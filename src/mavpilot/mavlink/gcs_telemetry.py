@@ -92,8 +92,23 @@ class Telemetry:
         batt = getattr(self.ap, "battery", None)
         volts = batt.voltage_v if batt is not None else math.nan
         pct = batt.remaining_frac * 100.0 if batt is not None else math.nan
-        return tm.sys_status(self._present, self._present, health, prearm_ok=st.prearm_ok,
-                             voltage_v=volts, remaining_pct=pct)
+        amps = getattr(self.ap, "battery_current_a", math.nan) if batt is not None else math.nan
+        present = self._present | (tm.SENSOR_BATTERY if batt is not None else 0)
+        if batt is not None and "battery" not in st.failsafes:
+            health |= tm.SENSOR_BATTERY
+        if "fence" in st.failsafes or self._fence_on():
+            present |= tm.SENSOR_GEOFENCE
+            if "fence" not in st.failsafes:
+                health |= tm.SENSOR_GEOFENCE
+        return tm.sys_status(present, present, health, prearm_ok=st.prearm_ok,
+                             voltage_v=volts, current_a=amps, remaining_pct=pct)
+
+    def _fence_on(self) -> bool:
+        params = getattr(self.ap, "params", None)
+        try:
+            return params is not None and params["FENCE_ENABLE"] >= 1
+        except KeyError:
+            return False
 
     def _gps_raw(self):
         gps = self.ap.last_gps
@@ -110,7 +125,8 @@ class Telemetry:
         batt = getattr(self.ap, "battery", None)
         if batt is None:
             return None
-        return tm.battery_status(batt.voltage_v, batt.remaining_frac * 100.0)
+        return tm.battery_status(batt.voltage_v, batt.remaining_frac * 100.0,
+                                 current_a=getattr(self.ap, "battery_current_a", math.nan))
 
     def mission_current(self):
         nav = self.ap.nav

@@ -1,10 +1,13 @@
 """The simulator link's messages (PX4 convention): topics <-> HIL messages.
 
 Plant -> autopilot: HIL_SENSOR (its ``time_usec`` is the simulation clock),
-HIL_GPS, HIL_STATE_QUATERNION (truth). Autopilot -> plant:
+HIL_GPS, HIL_STATE_QUATERNION (truth), BATTERY_STATUS (the plant's battery
+model at 1 Hz of simulation time: pack voltage in ``voltages[0]`` mV, the
+other cells UINT16_MAX as common.xml says for an unmeasured cell split,
+``current_battery`` cA, ``battery_remaining`` %). Autopilot -> plant:
 HIL_ACTUATOR_CONTROLS, ``mode`` carrying MAV_MODE_FLAG_SAFETY_ARMED and
 ``flags`` bit 0 = lockstep. A flight board on a serial port speaks the same
-messages (see README, "Wiring a board").
+messages (see docs/wiring-a-board.md).
 
 Barometric altitude travels in ``pressure_alt`` (m); ``abs_pressure`` is
 filled from the ISA standard atmosphere so tools that read pressure agree.
@@ -24,6 +27,7 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavpilot.commander.status import BatteryStatus
 from mavpilot.topics import ActuatorControls, GpsSample, SensorSample
 
 RHO_SL_KG_M3 = 1.225
@@ -94,10 +98,36 @@ def msg_to_actuators(msg, n: int) -> ActuatorControls:
                             bool(msg.mode & ARMED_FLAG))
 
 
+_UINT16_MAX = 65535
+
+
+def battery_to_msg(voltage_v: float, current_a: float, remaining_frac: float) -> mavlink2.MAVLink_battery_status_message:
+    """BATTERY_STATUS of a pack: volts, amps, remaining fraction 0..1 (NaN = not measured)."""
+    cells = [_UINT16_MAX] * 10
+    if math.isfinite(voltage_v):
+        cells[0] = int(min(max(round(voltage_v * 1000.0), 0), _UINT16_MAX - 1))
+    amps_ca = int(min(max(round(current_a * 100.0), -1), 32767)) if math.isfinite(current_a) else -1
+    pct = int(min(max(round(remaining_frac * 100.0), 0), 100)) if math.isfinite(remaining_frac) else -1
+    return mavlink2.MAVLink_battery_status_message(
+        0, mavlink2.MAV_BATTERY_FUNCTION_ALL, mavlink2.MAV_BATTERY_TYPE_LIPO, 32767, cells, amps_ca, -1, -1,
+        pct, 0, mavlink2.MAV_BATTERY_CHARGE_STATE_UNDEFINED, [0, 0, 0, 0], 0, 0)
+
+
+def msg_to_battery(msg, t_us: int) -> tuple[BatteryStatus, float]:
+    """(BatteryStatus stamped ``t_us``, current in A or NaN) from a BATTERY_STATUS."""
+    mv = msg.voltages[0]
+    volts = mv * 1e-3 if mv != _UINT16_MAX else math.nan
+    frac = msg.battery_remaining * 0.01 if msg.battery_remaining >= 0 else math.nan
+    amps = msg.current_battery * 0.01 if msg.current_battery >= 0 else math.nan
+    return BatteryStatus(int(t_us), volts, frac), amps
+
+
 # -- stream codec for the simulator link ----------------------------------------
 HIL_SENSOR_ID = mavlink2.MAVLINK_MSG_ID_HIL_SENSOR
 HIL_GPS_ID = mavlink2.MAVLINK_MSG_ID_HIL_GPS
 HIL_ACTUATOR_CONTROLS_ID = mavlink2.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+BATTERY_STATUS_ID = mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS
+HEARTBEAT_ID = mavlink2.MAVLINK_MSG_ID_HEARTBEAT
 
 
 class FrameWriter:
