@@ -93,12 +93,18 @@ def takeoff(m, alt_m: float = 10.0) -> None:
     """GUIDED, arm, NAV_TAKEOFF, wait until within 0.5 m of the altitude."""
     set_mode(m, "GUIDED")
     arm(m)
-    m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_NAV_TAKEOFF,
-                            0, 0, 0, 0, 0, 0, 0, alt_m)
-    ack = wait_until(m, lambda msg: msg.get_type() == "COMMAND_ACK" and
-                     msg.command == MAV.MAV_CMD_NAV_TAKEOFF, "takeoff ACK", 10)
-    if ack.result != MAV.MAV_RESULT_ACCEPTED:
-        raise RuntimeError(f"takeoff refused (MAV_RESULT {ack.result}): see the vehicle's STATUSTEXT")
+    reason = ""
+    for _ in range(5):  # a refusal says why in a STATUSTEXT; the vehicle may still be settling
+        m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_NAV_TAKEOFF,
+                                0, 0, 0, 0, 0, 0, 0, alt_m)
+        msg = wait_until(m, lambda msg: msg.get_type() == "COMMAND_ACK" and
+                         msg.command == MAV.MAV_CMD_NAV_TAKEOFF, "takeoff ACK", 10)
+        if msg.result == MAV.MAV_RESULT_ACCEPTED:
+            break
+        text = m.recv_match(type="STATUSTEXT", blocking=True, timeout=2)
+        reason = text.text if text is not None else f"MAV_RESULT {msg.result}"
+    else:
+        raise RuntimeError(f"takeoff refused: {reason}")
     wait_until(m, lambda msg: msg.get_type() == "GLOBAL_POSITION_INT" and
                abs(msg.relative_alt / 1000.0 - alt_m) < 0.5, f"altitude {alt_m} m", 60)
     print(f"at {alt_m} m")

@@ -56,6 +56,8 @@ _ROWS = [
      "yaw disturbance-observer pole (addition to the seed law; 0 = off)"),
     ("HCAS_KV_XY", "kv_xy", -1.0, 0.0, "rad s/m", "velocity gain, attitude ref (seed -0.06)"),
     ("HCAS_KV_Z", "kv_z", -1.0, 0.0, "s/m", "velocity gain, collective (seed -0.04)"),
+    ("HCAS_COL_FF", "col_ff", 0.0, 1.5, "",
+     "climb-rate feed-forward to collective, x the model's -Zw/Zcol (addition; 0 = seed's P loop)"),
     ("HCAS_KP_XY", "kp_xy", 0.0, 5.0, "1/s", "position gain north/east"),
     ("HCAS_KP_Z", "kp_z", 0.0, 5.0, "1/s", "position gain down"),
     ("HCAS_KI_XY", "ki_xy", 0.0, 2.0, "1/s2", "position integrator north/east"),
@@ -132,6 +134,10 @@ class CascadedLaw(Law):
                                             p["HCAS_KI_Z"])
         o.i_max, o.v_xy_max, o.v_z_max = p["HCAS_I_MAX"], p["HCAS_VEL_MAX"], p["HCAS_VZ_MAX"]
         self.kv_xy, self.kv_z, self.tilt_max = p["HCAS_KV_XY"], p["HCAS_KV_Z"], p["HCAS_TILT_MAX"]
+        # Steady climb at w needs d_col = -Zw/Zcol * w: with the seed's P-only velocity loop
+        # alone a commanded climb rate is reached only to ~30 %.
+        iw, icol = self._si["w"], self._ii["d_col"]
+        self.col_ff = p["HCAS_COL_FF"] * -self._A[iw, iw] / self._B[iw, icol]
         self.climb.tau_s = p["HCAS_CLIMB_TAU"]
         self.trim.tau_s, self.trim.v_max_m_s = p["HCAS_TRIM_TAU"], p["HCAS_TRIM_VMAX"]
         self.acc_ff_gain, self.acc_ff_tau = p["HCAS_ACC_FF"], p["HCAS_ACC_FF_TAU"]
@@ -198,7 +204,7 @@ class CascadedLaw(Law):
                     vd_ref = -cr
                 else:
                     vd_ref = self.outer.kp_z * (self._z_hold - pos[2])
-                d_col = -self.kv_z * (vd - vd_ref)
+                d_col = -self.kv_z * (vd - vd_ref) + self.col_ff * vd_ref
             elif math.isfinite(attitude_sp.thrust):
                 d_col = 2.0 * attitude_sp.thrust - 1.0  # 0.5 = hover trim
         else:
@@ -214,7 +220,7 @@ class CascadedLaw(Law):
                 ax, ay, _ = hc.ned_to_body(e, self._accel_ff(setpoint.vel_ned_m_s, dt))
                 phi_ref += self.acc_ff_gain * ay / 9.81
                 theta_ref -= self.acc_ff_gain * ax / 9.81
-            d_col = -self.kv_z * dw
+            d_col = -self.kv_z * dw + self.col_ff * vref[2]
             self.climb.vel_d = v[2]
             self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
         self._att_only = att_only
