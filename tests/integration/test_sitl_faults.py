@@ -40,10 +40,12 @@ def _statustext(m, prefix: str, timeout_s: float):
 
 
 def test_low_battery_from_the_plant_triggers_rtl_and_shows_in_sys_status(sitl_factory):
-    s = sitl_factory("heli", "--battery-start", "0.27", speedup=0)
+    # 32 %: ~95 s of hover before the 20 % threshold, so the failsafe cannot fire during the
+    # take-off (~40 s with the seed's vertical loop), before this test listens for it.
+    s = sitl_factory("heli", "--battery-start", "0.32", speedup=0)
     m = connect_tcp(s)
     b = ex.recv(m, ("BATTERY_STATUS",), 10)
-    assert 10.5 < b.voltages[0] * 1e-3 < 12.6 and b.battery_remaining == 27
+    assert 10.5 < b.voltages[0] * 1e-3 < 12.6 and b.battery_remaining == 32
     ex.takeoff(m, 10.0)
     text = _statustext(m, "Battery failsafe", 150)
     assert text.text.endswith("RTL") and "below 20%" in text.text

@@ -264,7 +264,10 @@ def test_wing_mavproxy_mission_params(session, tmp_path):
     # The wing starts AUTO from its loiter circle, turns wide and converges on the
     # waypoint bearing slowly (lateral guidance: see the report), then counts the
     # waypoint on passing its finish line; hence the loose horizontal bounds.
-    assert truth.min_dist_h(points[0], start_idx) < 320.0
+    # Bound from the geometry, not from a few runs: AUTO may start anywhere on the 80 m loiter
+    # circle, and a ~150 m-radius turn onto the leg can leave the first pass up to about the
+    # loiter radius plus a turn diameter (~380 m) abeam when it crosses the finish line.
+    assert truth.min_dist_h(points[0], start_idx) < 400.0
     assert truth.min_dist_h(points[1], start_idx) < 200.0
     pts = np.array(truth.track[start_idx:])
     assert pts[:, 0].max() > 760.0 and pts[:, 1].max() > 700.0  # flew out to both waypoints

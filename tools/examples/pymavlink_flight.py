@@ -105,8 +105,9 @@ def takeoff(m, alt_m: float = 10.0) -> None:
         reason = text.text if text is not None else f"MAV_RESULT {msg.result}"
     else:
         raise RuntimeError(f"takeoff refused: {reason}")
+    # The seed's P-only vertical velocity loop climbs at ~0.3 m/s: allow 120 s of vehicle time.
     wait_until(m, lambda msg: msg.get_type() == "GLOBAL_POSITION_INT" and
-               abs(msg.relative_alt / 1000.0 - alt_m) < 0.5, f"altitude {alt_m} m", 60)
+               abs(msg.relative_alt / 1000.0 - alt_m) < 0.5, f"altitude {alt_m} m", 120)
     print(f"at {alt_m} m")
 
 
