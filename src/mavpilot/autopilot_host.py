@@ -73,18 +73,16 @@ def open_links(outs: list[str], router: Router, sysid: int, clock, tlog_dir: str
     return tlogs
 
 
-class _SocketSim:
-    """Adapts a bare ``sim.sock`` (a connected socket) to the read/write interface."""
+class SocketIO:
+    """Blocking read/write of a connected socket ``self.sock``: the simulator link's I/O."""
 
     reconnects = False
-
-    def __init__(self, sim) -> None:
-        self._sim, self.sock, self.address = sim, sim.sock, getattr(sim, "address", "socket")
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
     def read(self) -> bytes:
+        """What the plant sent (blocks until something arrives); ``b""`` when it closed."""
         try:
             return self.sock.recv(65536)
         except ConnectionError:
@@ -94,7 +92,17 @@ class _SocketSim:
         try:
             self.sock.sendall(data)
         except (BrokenPipeError, ConnectionError):
-            pass
+            pass  # the next read reports the closed link
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class _SocketSim(SocketIO):
+    """Adapts a bare ``sim.sock`` (a connected socket) to the simulator-link interface."""
+
+    def __init__(self, sim) -> None:
+        self._sim, self.sock, self.address = sim, sim.sock, getattr(sim, "address", "socket")
 
     def close(self) -> None:
         self._sim.close()

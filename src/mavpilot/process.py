@@ -27,7 +27,7 @@ import sys
 import time
 
 from mavpilot.autopilot import Autopilot
-from mavpilot.autopilot_host import EXIT_PLANT_GONE, HostedVehicle, PlantGone, run_host
+from mavpilot.autopilot_host import EXIT_PLANT_GONE, HostedVehicle, PlantGone, SocketIO, run_host
 from mavpilot.cli import CliError
 from mavpilot.models import load_vehicle
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
@@ -48,7 +48,7 @@ def parse_home(text: str | None) -> GeoOrigin:
     return GeoOrigin(lat, lon, alt)
 
 
-class SimLink:
+class SimLink(SocketIO):
     """The plant link over TCP: a blocking client that yields the plant's bytes.
 
     Blocking is right here: in lockstep nothing can happen until the plant
@@ -58,7 +58,6 @@ class SimLink:
     returns ``b""`` and the host reports the plant gone.
     """
 
-    reconnects = False
 
     def __init__(self, address: str, sysid: int, connect_attempts: int = 100) -> None:
         kind, _, rest = address.partition(":")
@@ -76,24 +75,6 @@ class SimLink:
                 time.sleep(0.1)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
-    def fileno(self) -> int:
-        return self.sock.fileno()
-
-    def read(self) -> bytes:
-        """What the plant sent (blocks until something arrives); ``b""`` when it closed."""
-        try:
-            return self.sock.recv(65536)
-        except ConnectionError:
-            return b""
-
-    def write(self, data: bytes) -> None:
-        try:
-            self.sock.sendall(data)
-        except (BrokenPipeError, ConnectionError):
-            pass  # the next read reports the closed link
-
-    def close(self) -> None:
-        self.sock.close()
 
 
 class SerialSimLink:
