@@ -99,12 +99,18 @@ def takeoff(m, alt_m: float = 10.0) -> None:
                                 0, 0, 0, 0, 0, 0, 0, alt_m)
         msg = wait_until(m, lambda msg: msg.get_type() == "COMMAND_ACK" and
                          msg.command == MAV.MAV_CMD_NAV_TAKEOFF, "takeoff ACK", 10)
-        if msg.result == MAV.MAV_RESULT_ACCEPTED:
+        if msg.result != MAV.MAV_RESULT_ACCEPTED:
+            text = m.recv_match(type="STATUSTEXT", blocking=True, timeout=2)
+            reason = text.text if text is not None else f"MAV_RESULT {msg.result}"
+            continue
+        try:  # accepted: like a ground station, re-send if it produced no climb
+            wait_until(m, lambda msg: msg.get_type() == "GLOBAL_POSITION_INT" and
+                       msg.relative_alt > 1000, "lift-off", 20)
             break
-        text = m.recv_match(type="STATUSTEXT", blocking=True, timeout=2)
-        reason = text.text if text is not None else f"MAV_RESULT {msg.result}"
+        except TimeoutError:
+            reason = "accepted but no climb within 20 s"
     else:
-        raise RuntimeError(f"takeoff refused: {reason}")
+        raise RuntimeError(f"takeoff failed: {reason}")
     # The seed's P-only vertical velocity loop climbs at ~0.3 m/s: allow 120 s of vehicle time.
     wait_until(m, lambda msg: msg.get_type() == "GLOBAL_POSITION_INT" and
                abs(msg.relative_alt / 1000.0 - alt_m) < 0.5, f"altitude {alt_m} m", 120)
