@@ -22,8 +22,15 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
+from pymavlink import mavutil
+
+from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned
 
 
 def free_udp_port() -> int:
@@ -138,3 +145,89 @@ def start_team(tmp_path: Path, *extra: str, count: int | None = None, team: str 
     log = open(log_path, "w")
     proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     return Sitl(proc, vehicle, instance, gcs_port, [], log_path, count=n)
+
+
+class TruthListener:
+    """Plant truth and autopilot events from a pymavlink listener on one of a SITL's out ports.
+
+    Keeps the latest SIM_STATE as ``pos_ned`` (m from the autopilot's HOME_POSITION) and the
+    truth ``track``, the simulation time ``sim_s`` (from ATTITUDE), the last HEARTBEAT, the
+    MISSION_ITEM_REACHED seqs, STATUSTEXTs and PARAM_VALUEs, so a test scores flown truth.
+    """
+
+    def __init__(self, port: int, source_system: int = 202, wall_guard_s: float = 60.0) -> None:
+        self.wall_guard_s = wall_guard_s
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=source_system)
+        self.home: GeoOrigin | None = None
+        self.sim_s = 0.0
+        self.pos_ned = None
+        self.track: list[np.ndarray] = []
+        self.heartbeat = None
+        self.reached: list[int] = []
+        self.params: dict[str, float] = {}
+        self.texts: list[tuple[float, str]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            msg = self.conn.recv_match(blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            if kind == "ATTITUDE":
+                self.sim_s = msg.time_boot_ms * 1e-3
+            elif kind == "HOME_POSITION":
+                self.home = GeoOrigin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+            elif kind == "SIM_STATE" and self.home is not None:
+                self.pos_ned = lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt, self.home)
+                self.track.append(self.pos_ned)
+            elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                self.heartbeat = msg
+            elif kind == "MISSION_ITEM_REACHED":
+                self.reached.append(int(msg.seq))
+            elif kind == "PARAM_VALUE":
+                self.params[msg.param_id] = float(msg.param_value)
+            elif kind == "STATUSTEXT":
+                self.texts.append((round(self.sim_s, 1), msg.text))
+
+    @property
+    def height_m(self) -> float:
+        return -float(self.pos_ned[2])
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return hb is not None and bool(hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def custom_mode(self) -> int | None:
+        return None if self.heartbeat is None else int(self.heartbeat.custom_mode)
+
+    def read_param(self, name: str) -> float:
+        """PARAM_REQUEST_READ by name from this listener (not through MAVProxy)."""
+        self.params.pop(name, None)
+        self.conn.mav.param_request_read_send(self.heartbeat.get_srcSystem(), 1, name.encode(), -1)
+        self.wait(lambda: name in self.params, 10.0, f"PARAM_VALUE {name}")
+        return self.params[name]
+
+    def wait(self, pred, sim_s: float, what: str) -> None:
+        t_end_sim = self.sim_s + sim_s
+        t_end_wall = time.monotonic() + self.wall_guard_s
+        while True:
+            if self.pos_ned is not None and pred():
+                return
+            if self.sim_s > t_end_sim or time.monotonic() > t_end_wall:
+                raise AssertionError(f"{what}: not reached within {sim_s:g} s of sim time "
+                            f"(sim t = {self.sim_s:.1f} s, truth {self.pos_ned}, texts {self.texts[-8:]})")
+            time.sleep(0.02)
+
+    def min_dist_h(self, point_ne, since: int = 0) -> float:
+        pts = np.array(self.track[since:])
+        return float(np.min(np.hypot(pts[:, 0] - point_ne[0], pts[:, 1] - point_ne[1])))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        self.conn.close()

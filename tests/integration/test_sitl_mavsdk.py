@@ -17,8 +17,6 @@ simulation time (``sim_s``); a generous wall deadline only guards hangs.
 from __future__ import annotations
 
 import math
-import threading
-import time
 
 import numpy as np
 import pytest
@@ -28,91 +26,14 @@ from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
-from pymavlink import mavutil  # noqa: E402
 
+from mavpilot.sitl_harness import TruthListener  # noqa: E402
 from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
 SPEEDUP = 10.0
 WALL_GUARD_S = 60.0  # per wait; only against hangs (sim-time limits decide)
-
-
-class TruthListener:
-    """Plant truth and autopilot events from a pymavlink listener on one out port.
-
-    Keeps the latest SIM_STATE (``pos_ned``/``alt_m`` relative to the
-    autopilot's HOME_POSITION), the simulation time ``sim_s``, the last
-    HEARTBEAT and the MISSION_ITEM_REACHED seqs; records the truth track.
-    """
-
-    def __init__(self, port: int) -> None:
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=201)
-        self.home: GeoOrigin | None = None
-        self.sim_s = 0.0
-        self.pos_ned = None  # truth, m from home
-        self.track: list[np.ndarray] = []
-        self.heartbeat = None
-        self.reached: list[int] = []
-        self.params: dict[str, float] = {}
-        self.texts: list[tuple[float, str]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            msg = self.conn.recv_match(blocking=True, timeout=0.2)
-            if msg is None:
-                continue
-            kind = msg.get_type()
-            if kind == "ATTITUDE":
-                self.sim_s = msg.time_boot_ms * 1e-3
-            elif kind == "HOME_POSITION":
-                self.home = GeoOrigin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
-            elif kind == "SIM_STATE" and self.home is not None:
-                p = lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt, self.home)
-                self.pos_ned = p
-                self.track.append(p)
-            elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
-                self.heartbeat = msg
-            elif kind == "MISSION_ITEM_REACHED":
-                self.reached.append(int(msg.seq))
-            elif kind == "STATUSTEXT":
-                self.texts.append((round(self.sim_s, 1), msg.text))
-            elif kind == "PARAM_VALUE":
-                self.params[msg.param_id] = float(msg.param_value)
-
-    @property
-    def height_m(self) -> float:
-        return -float(self.pos_ned[2])
-
-    @property
-    def armed(self) -> bool:
-        hb = self.heartbeat
-        return hb is not None and bool(hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-
-    def wait(self, pred, sim_s: float, what: str) -> None:
-        """Wait until ``pred()``; fail after ``sim_s`` simulation seconds (or the wall guard)."""
-        t_end_sim = self.sim_s + sim_s
-        t_end_wall = time.monotonic() + WALL_GUARD_S
-        while True:
-            if self.pos_ned is not None and pred():
-                return
-            if self.sim_s > t_end_sim or time.monotonic() > t_end_wall:
-                pytest.fail(f"{what}: not reached within {sim_s:g} s of sim time "
-                            f"(sim t = {self.sim_s:.1f} s, truth {self.pos_ned}, texts {self.texts[-8:]})")
-            time.sleep(0.02)
-
-    def min_dist_h(self, point_ne, since: int = 0) -> float:
-        """Closest horizontal approach of the truth track (from index ``since``) to ``point_ne``."""
-        pts = np.array(self.track[since:])
-        return float(np.min(np.hypot(pts[:, 0] - point_ne[0], pts[:, 1] - point_ne[1])))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2)
-        self.conn.close()
 
 
 def offset_deg(home: GeoOrigin, north_m: float, east_m: float) -> tuple[float, float]:
@@ -128,7 +49,7 @@ def flight(sitl_factory):
 
     def start(vehicle: str, *extra: str):
         s = sitl_factory(vehicle, *extra, speedup=SPEEDUP, n_extra_outs=1)
-        truth = TruthListener(s.extra_ports[0])
+        truth = TruthListener(s.extra_ports[0], source_system=201)
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         made.append((truth, sdk))
         assert sdk.add_any_connection(f"udpin://127.0.0.1:{s.gcs_port}") == mavsdk.ConnectionResult.SUCCESS
