@@ -264,3 +264,47 @@ def test_land_from_a_hover_does_not_detect_touchdown_before_descending():
                                              np.array([0.0, 0.0, -11.0])), True)
     # THEN no touchdown is declared
     assert not lander.landed
+
+
+class AutoWithModes(Auto):
+    """Auto that hands the navigator's mode requests to the commander, as the autopilot does."""
+
+    def run(self, seconds, rate_hz=20):
+        self.requests = getattr(self, "requests", [])
+        dt_us = int(1e6 / rate_hz)
+        for _ in range(int(round(seconds * rate_hz))):
+            super().run(1.0 / rate_hz, rate_hz)
+            if self.out.mode_request is not None:
+                self.requests.append(self.out.mode_request)
+                self.cmdr.request_mode(self.out.mode_request, self.t_us - dt_us)
+        return self
+
+
+def test_do_set_mode_item_changes_mode_when_reached_and_mission_resumes_after_it():
+    a = AutoWithModes([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 20, 0, alt=5),
+                       item(ms.DO_SET_MODE, param1=ms.MODE_FLAG_CUSTOM, param2=5, frame=ms.FRAME_MISSION),
+                       item(ms.NAV_WAYPOINT, 0, 20, alt=5)])
+    a.run(20)
+    assert a.seqs()[:3] == [1, 2, 3]  # the DO item counts as reached
+    assert a.requests == [5]  # posted once
+    assert a.status.mode_name == "LOITER" and a.out.mission_state == st.MISSION_PAUSED
+    assert a.out.mission_seq == 4
+    held = a.sim.pos.copy()
+    assert math.hypot(held[0] - 20, held[1]) < 3.0  # holds by the waypoint, not flying on
+    a.run(5)
+    assert np.linalg.norm(a.sim.pos - held) < 0.5
+    a.cmdr.request_mode(3, a.t_us)  # AUTO again: resumes at the item after DO_SET_MODE
+    a.run(30)
+    assert a.seqs() == [1, 2, 3, 4] and a.requests == [5]
+
+
+def test_do_set_mode_without_custom_flag_is_skipped_and_wing_can_start_systemid():
+    a = AutoWithModes([HOME_ITEM, item(ms.DO_SET_MODE, param1=0, param2=5, frame=ms.FRAME_MISSION),
+                       item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 20, 0, alt=5)])
+    a.run(25)
+    assert a.requests == [] and a.seqs() == [1, 2, 3] and a.status.mode_name == "AUTO"
+    w = AutoWithModes([HOME_ITEM, item(ms.NAV_WAYPOINT, 400, 0, alt=60, param2=30.0),
+                       item(ms.DO_SET_MODE, param1=ms.MODE_FLAG_CUSTOM, param2=9, frame=ms.FRAME_MISSION)],
+                      kind="fixed_wing")
+    w.run(30)
+    assert w.requests == [9] and w.status.mode_name == "SYSTEMID" and w.seqs() == [1, 2]

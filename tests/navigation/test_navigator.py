@@ -314,3 +314,14 @@ def test_absurd_but_finite_guided_targets_are_refused(pos, vel, why):
     nav = Navigator("helicopter", p, Mission(), DEFAULT_HOME)
     ok, reason = nav.set_guided_target(pos, vel)
     assert not ok and why in reason
+
+
+def test_wing_rtl_from_above_descends_to_rtl_altitude_over_home():
+    # ArduPlane: RTL flies home at the RTL altitude (the heli keeps the higher of the two).
+    r = Rig("fixed_wing", start=(900, -400, -150))
+    r.run(0.2)
+    r.arm()
+    r.mode("RTL")
+    r.run(150)
+    radii = [math.hypot(*p[:2]) for _, p, _, _ in r.log[-600:]]
+    assert max(radii) < 90.0 and -r.sim.pos[2] == pytest.approx(100.0, abs=2.0)

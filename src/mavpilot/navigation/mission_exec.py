@@ -13,7 +13,11 @@ param2 acceptance radius m (0: NAV_WP_RAD_M); NAV_LOITER_TIME param1 s,
 param3 radius; NAV_LOITER_TURNS param1 turns, param3 radius (negative:
 counter-clockwise); DO_CHANGE_SPEED param2 m/s; DO_JUMP param1 target seq,
 param2 repeat count (-1 forever), counted per DO_JUMP item and reset when
-the mission is restarted or replaced.
+the mission is restarted or replaced; DO_SET_MODE param1 MAV_MODE flags
+(CUSTOM_MODE_ENABLED required), param2 the custom mode number: when reached
+the executor posts :attr:`MissionExecutor.mode_request` (the commander
+decides; the item counts as reached and the mission moves past it, so
+re-entering AUTO resumes after it, as ArduPilot does).
 """
 
 from __future__ import annotations
@@ -103,7 +107,7 @@ class Climber:
 
 
 class Returner:
-    """RTL: climb to NAV_RTL_ALT_M, fly home, then land (heli) or loiter over home (wing)."""
+    """RTL: heli climbs to at least NAV_RTL_ALT_M, flies home and lands; wing flies home at NAV_RTL_ALT_M and loiters."""
 
     CLIMB, RETURN, LOITER, LAND = range(4)
 
@@ -116,7 +120,8 @@ class Returner:
         self._since_us = 0
 
     def start(self, state: VehicleState) -> None:
-        alt = max(-float(state.pos_ned_m[2]), self.p["NAV_RTL_ALT_M"])
+        # Heli (ArduCopter): never lower than now. Wing (ArduPlane): home at RTL altitude.
+        alt = max(-float(state.pos_ned_m[2]), self.p["NAV_RTL_ALT_M"]) if self.heli else self.p["NAV_RTL_ALT_M"]
         self._alt_down = -alt
         self._climb_pt = np.array([state.pos_ned_m[0], state.pos_ned_m[1], -alt])
         self.phase = self.CLIMB if self.heli else self.RETURN
@@ -160,6 +165,7 @@ class MissionExecutor:
         self._jumps: dict[int, int] = {}
         self.reached: list[int] = []
         self.speed = math.nan  # DO_CHANGE_SPEED value (NaN: the vehicle default)
+        self.mode_request: int | None = None  # DO_SET_MODE reached: custom mode to ask for
         self._phase = 0
         self._target = np.zeros(3)
         self._prev = np.zeros(3)
@@ -293,6 +299,10 @@ class MissionExecutor:
         if item.command == ms.DO_CHANGE_SPEED:
             if math.isfinite(item.param2) and item.param2 > 0:
                 self.speed = float(item.param2)
+        elif item.command == ms.DO_SET_MODE:
+            flags = int(item.param1) if math.isfinite(item.param1) else 0
+            if flags & ms.MODE_FLAG_CUSTOM and math.isfinite(item.param2) and item.param2 >= 0:
+                self.mode_request = int(item.param2)
         elif item.command == ms.DO_JUMP:
             target = max(int(item.param1), self.mission.first_flown_seq())
             repeat = int(item.param2)

@@ -44,7 +44,10 @@ class NavOutput:
     ``reached`` lists the mission seqs completed this tick (MISSION_ITEM_REACHED);
     ``mission_state`` is a MISSION_STATE value; ``landed`` is a detected
     touchdown (the commander disarms on it); ``takeoff_complete`` is True on
-    the one tick a takeoff climb (guided, TAKEOFF mode or NAV_TAKEOFF) ends.
+    the one tick a takeoff climb (guided, TAKEOFF mode or NAV_TAKEOFF) ends;
+    ``mode_request`` is a custom mode number on the one tick a mission's
+    DO_SET_MODE is reached (None otherwise): the autopilot hands it to the
+    commander's ``request_mode``, which alone decides.
     """
 
     trajectory: TrajectorySetpoint
@@ -56,6 +59,7 @@ class NavOutput:
     landing: bool
     taking_off: bool
     takeoff_complete: bool
+    mode_request: int | None = None
 
     @property
     def status(self) -> NavStatus:
@@ -376,8 +380,9 @@ class Navigator:
                     or (mission and self.exec.taking_off))
         taking_off = bool(status.armed and climbing and not self.climber.complete)
         done, self.climber.just_completed = self.climber.just_completed, False
+        mode_req, self.exec.mode_request = (self.exec.mode_request if mission else None), None
         return NavOutput(
             trajectory=sp, attitude=att, mission_seq=self.exec.seq,
             mission_state=self.exec.mission_state(), reached=tuple(self.exec.reached) if mission else (),
             landed=bool(landed), landing=bool(landing and not landed), taking_off=taking_off,
-            takeoff_complete=done)
+            takeoff_complete=done, mode_request=mode_req)
