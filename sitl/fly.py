@@ -104,6 +104,7 @@ def fly(
         if gps is not None:
             ap.on_gps(gps)
         controls = ap.on_sensor(imu, world.truth if log is not None else None)
+        ap.post_tick()
         if step_plant:
             world.step(controls.controls, controls.armed, dt_s)
 

@@ -124,6 +124,7 @@ def fault_flight(scenario: Scenario, seed: int = 1, battery_start: float | None 
         if gps is not None:
             ap.on_gps(gps)
         c = ap.on_sensor(imu)
+        ap.post_tick()
         if i < 0:
             continue
         world.step(c.controls, c.armed, dt_s)

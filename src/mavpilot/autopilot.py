@@ -7,16 +7,28 @@ guided target, ...) that the MAVLink layer or an in-process scenario calls.
 No module reads another's internals; each only sees the topics handed to
 it here.
 
-Tick structure (one call of :meth:`Autopilot.on_sensor`, at the law's
-base rate, driven by the sensor sample's timestamp):
+Tick structure, at the law's base rate, driven by the sensor sample's
+timestamp. :meth:`Autopilot.on_sensor` is the part the plant waits for in
+lockstep and returns the actuator commands as soon as they exist:
 
 1. estimator.update_imu(sample) -> VehicleState
-2. commander.update (at ``AP_NAV_RATE_HZ``) -> CommanderStatus
-3. navigator.update (same rate) -> NavOutput (setpoints, mission events)
-4. law.update -> ActuatorControls
-5. excitation (SYSTEMID only): the ``SID_*`` signal added to one actuator
+2. law.update (with the setpoints of the last navigator run) -> ActuatorControls
+3. excitation (SYSTEMID only): the ``SID_*`` signal added to one actuator
    after the law, clipped to the actuator limits (:class:`ExcitationStage`)
-6. flight log (if attached): state, the controls sent, the injection, truth
+
+:meth:`Autopilot.post_tick` then does what the next tick needs but this
+tick's answer does not, while the plant steps (PX4 runs these as separate
+modules for the same reason):
+
+4. estimator.update_gps for the fixes that came with this sample
+5. commander.update (at ``AP_NAV_RATE_HZ``) -> CommanderStatus
+6. navigator.update (same rate) -> NavOutput (setpoints, mission events)
+7. flight log (if attached): state, the controls sent, the injection, truth
+
+So a GPS fix or a navigator output of tick k first acts on the controls of
+tick k + 1 (one base period later), in SITL, in ``mavpilot fly`` and on a
+board alike. A caller that skips :meth:`post_tick` gets it run at the start
+of the next :meth:`on_sensor`.
 """
 
 from __future__ import annotations
@@ -27,7 +39,8 @@ import numpy as np
 
 from mavpilot.commander.commander import Commander
 from mavpilot.commander.modes import SYSTEMID_MODE
-from mavpilot.commander.status import SEV_INFO, SEV_WARNING, BatteryStatus, CommanderStatus, GcsLinkStatus
+from mavpilot.commander.status import (MAV_RESULT_ACCEPTED, SEV_INFO, SEV_WARNING, BatteryStatus, CommanderStatus,
+                                       GcsLinkStatus)
 from mavpilot.estimation import Estimator
 from mavpilot.laws import make_law
 from mavpilot.models import VehicleConfig
@@ -178,6 +191,8 @@ class Autopilot:
         self.flight_log = flight_log
         self.battery: BatteryStatus | None = None  # latest reading (telemetry and the commander)
         self.battery_current_a = float("nan")
+        self._gps_pending: list[GpsSample] = []
+        self._post: tuple | None = None  # (t_us, state, controls, injection, truth) of the last on_sensor
 
     def attach_flight_log(self, flight_log) -> None:
         """Log every following tick to ``flight_log`` (None detaches)."""
@@ -185,8 +200,11 @@ class Autopilot:
 
     # -- sensor inputs ----------------------------------------------------
     def on_gps(self, sample: GpsSample) -> None:
+        """A GPS fix; fused by the next :meth:`post_tick` (after that tick's controls)."""
+        if not isinstance(sample, GpsSample):
+            raise TypeError(f"on_gps needs a GpsSample, got {type(sample).__name__}")
         self.last_gps = sample
-        self.estimator.update_gps(sample)
+        self._gps_pending.append(sample)
 
     def on_battery(self, battery: BatteryStatus, current_a: float = float("nan")) -> None:
         """A battery reading (plant BATTERY_STATUS, or a board's): feeds the low-battery failsafe."""
@@ -197,15 +215,20 @@ class Autopilot:
         self.commander.set_battery(battery)
 
     def on_sensor(self, sample: SensorSample, truth=None) -> ActuatorControls:
-        """One control tick; returns the actuator commands to send to the plant.
+        """The time-critical part of one control tick: the actuator commands to send now.
 
-        ``truth`` (SITL only: the simulator's TruthState) goes to the flight log.
+        ``truth`` (SITL only: the simulator's TruthState) goes to the flight
+        log. Call :meth:`post_tick` after sending the commands.
         """
+        if self._post is not None:
+            self.post_tick()
         t_us = sample.timestamp_us
         self.estimator.update_imu(sample)
         state = self.estimator.state()
         self.state = state
-        if self.status is None or self._nav_div.due(t_us):
+        if self.status is None:  # the first tick: no setpoints yet
+            self._fuse_gps()
+            state = self.state = self.estimator.state()
             self._update_modes(t_us, state)
         mode = self.status.control_mode
         if self._mode_changed(mode):
@@ -216,14 +239,36 @@ class Autopilot:
             self._events.messages.extend(self.excitation.messages)
             self.excitation.messages = []
         self.controls = controls
-        if self.flight_log is not None:
-            self.flight_log.log_tick(t_us, state, controls, self.injection, truth)
+        self._post = (t_us, state, controls, self.injection, truth)
         return controls
+
+    def post_tick(self) -> None:
+        """The rest of the tick: GPS fusion, commander and navigator (at their rate), flight log."""
+        if self._post is None:
+            return
+        t_us, state, controls, injection, truth = self._post
+        self._post = None
+        if self._gps_pending:
+            self._fuse_gps()
+            self.state = self.estimator.state()
+        if self._nav_div.due(t_us):
+            self._update_modes(t_us, self.state)
+        if self.flight_log is not None:
+            self.flight_log.log_tick(t_us, state, controls, injection, truth)
+
+    def _fuse_gps(self) -> None:
+        for g in self._gps_pending:
+            self.estimator.update_gps(g)
+        self._gps_pending.clear()
 
     def _update_modes(self, t_us: int, state: VehicleState) -> None:
         nav_status = self.nav.status if self.nav is not None else None
         self.status = self.commander.update(t_us, state, nav_status, self.gcs_link)
         self.nav = self.navigator.update(t_us, state, self.status)
+        if self.nav.mode_request is not None:  # a mission's DO_SET_MODE: the commander decides
+            result, why = self.commander.request_mode(self.nav.mode_request, t_us)
+            if result != MAV_RESULT_ACCEPTED:
+                self._events.messages.append((SEV_WARNING, f"DO_SET_MODE: {why}"[:50]))
         if self.nav.reached:
             self._events.reached.extend(self.nav.reached)
         self._events.messages.extend(self.commander.pop_messages())

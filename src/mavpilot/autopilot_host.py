@@ -173,6 +173,7 @@ class HostedVehicle:
                 controls = ap.on_sensor(hil.msg_to_sensor(f))
                 self._answer = self.writer.actuators(controls)
                 self.sim.write(self._answer)
+                ap.post_tick()  # while the plant steps
                 self._last_sensor_us = f.time_usec
                 self.t_us = controls.timestamp_us
                 ticked = True
