@@ -128,6 +128,63 @@ def test_udpout_sends_to_target_and_hears_replies():
         gcs.close(); link.close()
 
 
+def test_udp_batch_coalesces_a_tick_into_datagrams_a_mavutil_gcs_reads():
+    port = free_port()
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    raw.bind(("127.0.0.1", port))
+    raw.settimeout(2.0)
+    link = open_link(f"127.0.0.1:{port}")
+    try:
+        with link.batch():
+            with link.batch():  # nested: held until the outer block ends
+                link.send(statustext("first"))
+            raw.settimeout(0.05)
+            with pytest.raises(TimeoutError):
+                raw.recv(65536)  # nothing left the link yet
+            for i in range(40):  # 40 x 55 bytes: more than one DATAGRAM_MAX, sent as each fills
+                link.send(statustext(f"m{i:02d}" + "x" * 40))
+        raw.settimeout(2.0)
+        parser = mavlink2.MAVLink(None)
+        texts, sizes = [], []
+        while len(texts) < 41:
+            d = raw.recv(65536)
+            sizes.append(len(d))
+            texts += [m.text for m in parser.parse_buffer(d) or []]
+        assert texts == ["first"] + [f"m{i:02d}" + "x" * 40 for i in range(40)]  # order kept, nothing lost
+        assert 2 <= len(sizes) <= 3 and max(sizes) <= link.DATAGRAM_MAX
+        assert link.stats.tx_msgs == 41 and link.stats.tx_dropped == 0
+        link.send(statustext("now"))  # outside a batch: sent at once
+        assert mavlink2.MAVLink(None).parse_buffer(raw.recv(65536))[0].text == "now"
+    finally:
+        raw.close(); link.close()
+    # pymavlink's mavutil (MAVProxy's reader) takes every frame of a coalesced datagram
+    port = free_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    link = open_link(f"127.0.0.1:{port}")
+    try:
+        with link.batch():
+            for i in range(5):
+                link.send(statustext(f"g{i}"))
+        assert [client_recv(gcs, "STATUSTEXT").text for _ in range(5)] == [f"g{i}" for i in range(5)]
+    finally:
+        gcs.close(); link.close()
+
+
+def test_tcp_batch_is_one_write_and_bounded_by_the_tx_buffer():
+    link = open_link("tcpin:127.0.0.1:0", max_tx_buffer=500)
+    port = link.local_address[1]
+    a = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=200)
+    try:
+        poll_until(link, lambda g: len(link.peers()) == 1)
+        with link.batch():
+            sent = [link.send(statustext(f"t{i:02d}" + "y" * 40)) for i in range(12)]  # 12 x 55 B > 500 B
+        assert sent[:8] == [1] * 8 and sent[-1] == 0 and link.stats.tx_dropped >= 1
+        got = [client_recv(a, "STATUSTEXT").text for _ in range(sent.count(1))]
+        assert got == [f"t{i:02d}" + "y" * 40 for i in range(sent.count(1))]
+    finally:
+        a.close(); link.close()
+
+
 def test_flood_of_garbage_and_bad_crc_is_bounded_per_poll_and_counted():
     link = open_link("udpin:127.0.0.1:0")
     port = link.local_address[1]

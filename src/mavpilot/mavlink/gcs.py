@@ -75,6 +75,11 @@ class GcsInterface:
 
     # -- the tick ---------------------------------------------------------------
     def tick(self, t_us: int) -> None:
+        """Read every link, answer, and send what is due: one datagram/write per peer per tick."""
+        with self.router.batch():
+            self._tick(t_us)
+
+    def _tick(self, t_us: int) -> None:
         self.router.poll(t_us, _MAX_BYTES_PER_LINK)
         self.ap.gcs_link = GcsLinkStatus(self._gcs_hb_count > 0, self._gcs_last_hb_us,
                                          self._gcs_hb_count, self._gcs_last_msg_us)

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import errno
 import socket
+from contextlib import contextmanager
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Hashable
@@ -171,6 +172,7 @@ class Link:
         self._packer = make_mav(self.source_system, self.source_component, self.signing)
         self._poll_count = 0
         self._closed = False
+        self._batching = 0
 
     # ---- public API -------------------------------------------------------
     @property
@@ -207,12 +209,38 @@ class Link:
             self.tlog.write(buf, self.tlog_channel)
         sent = 0
         for p in targets:
-            if self._write(p, buf):
+            if self._queue(p, buf) if self._batching else self._write(p, buf):
                 sent += 1
                 self.stats.tx_bytes += len(buf)
             else:
                 self.stats.tx_dropped += 1
         return sent
+
+    @contextmanager
+    def batch(self):
+        """Hold what is sent inside the block and hand it over at its end.
+
+        A UDP peer then gets one datagram of frames (up to
+        :attr:`DATAGRAM_MAX` bytes each) instead of one per message, a
+        stream one write: the receiver wakes once per control tick, not
+        once per message. Order per peer is kept. Nested blocks flush at
+        the outermost end.
+        """
+        self._batching += 1
+        try:
+            yield self
+        finally:
+            self._batching -= 1
+            if not self._batching:
+                self.flush()
+
+    def flush(self) -> None:
+        """Hand every peer's held frames to the transport now."""
+        if self._closed:
+            return
+        for p in self._targets(None):
+            if p.out and not self._send_out(p):
+                self.stats.tx_dropped += 1
 
     def peers(self) -> list[PeerId]:
         """Peers that outgoing messages currently reach."""
@@ -271,6 +299,14 @@ class Link:
         raise NotImplementedError
 
     def _write(self, peer: Peer, buf: bytes) -> bool:
+        raise NotImplementedError
+
+    def _queue(self, peer: Peer, buf: bytes) -> bool:
+        """Hold ``buf`` for ``peer`` until :meth:`flush` (inside :meth:`batch`)."""
+        raise NotImplementedError
+
+    def _send_out(self, peer: Peer) -> bool:
+        """Send what :meth:`_queue` held for ``peer``; False if it was lost."""
         raise NotImplementedError
 
     def _close(self) -> None:
@@ -366,6 +402,20 @@ class UdpLink(Link):
             return [p for p in self._peers.values() if p.valid]
         p = self._peers.get(peer)
         return [p] if p is not None else []
+
+    DATAGRAM_MAX = 1400  # coalesced frames per datagram: inside an Ethernet MTU, so no IP fragments
+
+    def _queue(self, peer: Peer, buf: bytes) -> bool:
+        if peer.out and len(peer.out) + len(buf) > self.DATAGRAM_MAX:
+            if not self._send_out(peer):
+                self.stats.tx_dropped += 1
+        peer.out += buf
+        return True
+
+    def _send_out(self, peer: Peer) -> bool:
+        data = bytes(peer.out)
+        peer.out.clear()
+        return self._write(peer, data)
 
     def _write(self, peer: Peer, buf: bytes) -> bool:
         try:

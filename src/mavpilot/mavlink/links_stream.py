@@ -105,6 +105,15 @@ class _StreamLink(Link):
             peer.out += buf[n:]
         return True
 
+    def _queue(self, peer: Peer, buf: bytes) -> bool:
+        if len(peer.out) + len(buf) > self.max_tx_buffer:
+            return False
+        peer.out += buf
+        return True
+
+    def _send_out(self, peer: Peer) -> bool:
+        return self._flush_out(peer)
+
     def _read_peer(self, peer: Peer, budget: int, out: list) -> int:
         """Read up to ``budget`` bytes from ``peer``; return bytes consumed."""
         used = 0
@@ -214,13 +223,18 @@ class TcpClientLink(_StreamLink):
 
 
 class TcpServerLink(_StreamLink):
-    """``tcpin:ADDR:PORT``: accepts up to ``max_peers`` clients, each a peer."""
+    """``tcpin:ADDR:PORT``: accepts up to ``max_peers`` clients, each a peer.
+
+    New clients are looked for every ``accept_every_polls`` polls (a failed
+    ``accept`` is a system call; at the 50 Hz tick 5 polls are 0.1 s).
+    """
 
     def __init__(self, addr: Address, *, max_peers: int = 16, accepts_per_poll: int = 4,
-                 **kw) -> None:
+                 accept_every_polls: int = 5, **kw) -> None:
         super().__init__(str(addr), **kw)
         self.max_peers = int(max_peers)
         self._accepts_per_poll = int(accepts_per_poll)
+        self._accept_every = max(1, int(accept_every_polls))
         self._lsock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self._lsock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -257,7 +271,8 @@ class TcpServerLink(_StreamLink):
             self.stats.connects += 1
 
     def _poll(self, max_bytes: int, out: list) -> None:
-        self._accept()
+        if self._poll_count % self._accept_every == 1 or self._accept_every == 1:
+            self._accept()
         peers = list(self._peers.values())
         if not peers:
             return

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import logging
 from collections import defaultdict
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from typing import Callable
 
@@ -245,6 +246,14 @@ class Router:
             if self._gcs[link_id]:
                 n += link.send(msg)
         return n
+
+    @contextmanager
+    def batch(self):
+        """Every link holds what is sent in the block and flushes at its end (:meth:`Link.batch`)."""
+        with ExitStack() as stack:
+            for link in list(self._links.values()):
+                stack.enter_context(link.batch())
+            yield self
 
     def send_link(self, link_id: int, msg: mavlink2.MAVLink_message) -> int:
         """Send to every peer of one link."""
