@@ -213,14 +213,26 @@ class TruthListener:
         return self.params[name]
 
     def wait(self, pred, sim_s: float, what: str) -> None:
-        t_end_sim = self.sim_s + sim_s
-        t_end_wall = time.monotonic() + self.wall_guard_s
+        """Until ``pred()`` holds, for at most ``sim_s`` of simulation time.
+
+        The wall-clock guard (``wall_guard_s`` plus ``sim_s``, i.e. the
+        simulation may run as slow as real time) only stops a stalled
+        simulation; the error says which limit ended the wait.
+        """
+        t0_sim = self.sim_s
+        t_end_sim = t0_sim + sim_s
+        wall0 = time.monotonic()
+        t_end_wall = wall0 + self.wall_guard_s + sim_s
         while True:
             if self.pos_ned is not None and pred():
                 return
-            if self.sim_s > t_end_sim or time.monotonic() > t_end_wall:
-                raise AssertionError(f"{what}: not reached within {sim_s:g} s of sim time "
-                            f"(sim t = {self.sim_s:.1f} s, truth {self.pos_ned}, texts {self.texts[-8:]})")
+            over_sim, over_wall = self.sim_s > t_end_sim, time.monotonic() > t_end_wall
+            if over_sim or over_wall:
+                limit = (f"not reached within {sim_s:g} s of sim time" if over_sim else
+                         f"wall-clock guard: only {self.sim_s - t0_sim:.1f} of {sim_s:g} s of sim time "
+                         f"in {time.monotonic() - wall0:.0f} s of wall time (simulation stalled or slow)")
+                raise AssertionError(f"{what}: {limit} (sim t = {self.sim_s:.1f} s, truth {self.pos_ned}, "
+                                     f"texts {self.texts[-8:]})")
             time.sleep(0.02)
 
     def min_dist_h(self, point_ne, since: int = 0) -> float:

@@ -164,8 +164,6 @@ def test_heli_mavproxy_guided_mission_params(session, tmp_path):
     assert math.hypot(truth.pos_ned[0], truth.pos_ned[1]) < 2.0
 
 
-@pytest.mark.xfail(strict=False, reason="known intermittent defect: the wing's RTL sometimes does not head "
-                   "home within 120 s of sim time from ~950 m out (closing note, issue 3); passes most runs")
 def test_wing_mavproxy_mission_params(session, tmp_path):
     s, truth, mp = session("elevon", "--alt", "150", arm_at_once=True)
     truth.wait(lambda: truth.armed, 10.0, "armed")
