@@ -8,6 +8,11 @@ PX4's documented order but not yet flown). Followers, per autopilot:
 - ArduPilot: GUIDED -> arm -> MAV_CMD_NAV_TAKEOFF (if on the ground) -> climb -> formation
 - PX4: arm -> MAV_CMD_NAV_TAKEOFF -> climb -> setpoints streaming + OFFBOARD -> formation
 
+The take-off height is the follower's form-up layer (:mod:`.formup`), and
+the take-off waits until the leader is heard (the layers need its position).
+:meth:`FormationController.land` ends the flight: followers to LAND (then
+released), scored for separation until they are down.
+
 Targets go at FORM_RATE_HZ of *vehicle* time (the fleet clock of
 :mod:`.tracks`) as SET_POSITION_TARGET_GLOBAL_INT, frame
 GLOBAL_RELATIVE_ALT_INT (altitude above that follower's own home),
@@ -48,6 +53,7 @@ _TYPE_MASK = (_M.POSITION_TARGET_TYPEMASK_AX_IGNORE | _M.POSITION_TARGET_TYPEMAS
 _SEQ_ARDUPILOT = ("mode", "arm", "takeoff", "climb", "formation")
 _SEQ_PX4 = ("arm", "takeoff", "climb", "mode", "formation")
 _MAX_FALLBACKS = 5
+_STARTING = ("wait", "mode", "arm", "takeoff", "climb")
 _AIRBORNE = (_M.MAV_LANDED_STATE_TAKEOFF, _M.MAV_LANDED_STATE_IN_AIR)
 
 
@@ -72,6 +78,7 @@ class VehicleLink:
     phase_since_s: float = math.nan  # fleet time the current start-up phase began
     fallbacks: int = 0  # start-up steps undone (disarmed, left guided, never left the ground)
     acks: dict = field(default_factory=dict)  # command -> MAV_RESULT, for the current phase
+    was_armed: bool = False
 
     @property
     def px4(self) -> bool:
@@ -157,6 +164,18 @@ class FormationController:
     def restore_link(self, sysid: int) -> None:
         self.router.restore(sysid)
 
+    def land(self, sysids=None) -> None:
+        """Send followers (default: every one in formation) to LAND; they are released from then on."""
+        for s in self.in_formation() if sysids is None else [int(x) for x in sysids]:
+            v = self.vehicles[s]
+            if s in self.core.followers and v.phase != "released":
+                self.core.engage(s, False)
+                self._set_phase(v, "land")
+
+    def landed(self) -> list[int]:
+        """Vehicles seen disarmed after having been armed (landed and auto-disarmed)."""
+        return sorted(s for s, v in self.vehicles.items() if v.was_armed and not v.armed)
+
     def reset_metrics(self) -> None:
         """Score from now on (call once the formation has assembled)."""
         self.core.metrics.reset_flight()
@@ -218,6 +237,14 @@ class FormationController:
             sid = msg.get_srcSystem()
             if sid in self.vehicles and msg.get_srcComponent() == 1:
                 self._handle(self.vehicles[sid], msg)
+        for msg in self.router.take_cut_truth():  # truth only, stamped on arrival: its clock is not heard
+            if msg.get_srcSystem() in self.vehicles and self.origin is not None and (msg.lat_int or msg.lon_int):
+                try:
+                    self.core.observe_truth(msg.get_srcSystem(), lla_to_ned(
+                        msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt, self.origin), [msg.vn, msg.ve, msg.vd],
+                        t_fleet_s=self.now_s)
+                except ValueError:
+                    pass
         wall = time.monotonic()
         if wall >= self._next_hb_wall_s:
             self._next_hb_wall_s = wall + 1.0
@@ -226,6 +253,7 @@ class FormationController:
         for v in self.vehicles.values():
             if v.sysid != self.core.leader and v.sysid not in self.router.cut_ids:
                 self._advance(v, wall)
+        self.core.starting = {s for s, v in self.vehicles.items() if v.phase in _STARTING and s != self.core.leader}
         if self.core.due():
             if math.isnan(self._start_fleet_s):
                 self._start_fleet_s = self.now_s
@@ -244,6 +272,7 @@ class FormationController:
                 return
             v.mav_type, v.autopilot, v.custom_mode = msg.type, msg.autopilot, msg.custom_mode
             v.armed = bool(msg.base_mode & _M.MAV_MODE_FLAG_SAFETY_ARMED)
+            v.was_armed = v.was_armed or v.armed
             if not v.rates_requested:
                 v.rates_requested = True
                 for mid in (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, _M.MAVLINK_MSG_ID_ATTITUDE):
@@ -321,6 +350,14 @@ class FormationController:
             return
         if v.phase == "released":
             return
+        if v.phase == "land":
+            if not v.armed or not v.guided:
+                v.phase = "released"  # in its own LAND now; not commanded again
+                self.core.metrics.add_event(self.now_s, v.sysid, "released", "landing")
+            elif wall >= v.next_try_wall_s:
+                v.next_try_wall_s = wall + _RETRY_WALL_S
+                self._command(v.sysid, _M.MAV_CMD_DO_SET_MODE, *self._land_request(v))
+            return
         k = seq.index(v.phase)
         # A step already done can come undone (auto-disarm on the ground, a mode change): redo it.
         if k > seq.index("arm") and not v.armed:
@@ -332,8 +369,10 @@ class FormationController:
         if v.phase == "climb" and v.on_ground and self.now_s - v.phase_since_s > self.p["FORM_TKOFF_TMO_S"]:
             self._fall_back(v, "takeoff", f"still on the ground {self.p['FORM_TKOFF_TMO_S']:g} s after take-off")
             return
+        if v.phase == "takeoff" and not self.core.ready_for_takeoff():
+            return  # the form-up layers need the leader's position
         done = {"mode": v.guided, "arm": v.armed, "takeoff": self._took_off(v),
-                "climb": v.rel_alt_m >= self.p["FORM_TKOFF_ALT"] - 1.0}[v.phase]
+                "climb": v.rel_alt_m >= self.core.takeoff_alt_m(v.sysid) - 1.0}[v.phase]
         if v.phase == "arm" and v.armed and not v.on_ground and not v.px4:
             self._set_phase(v, "formation")  # already flying in guided: nothing to take off
             self.core.engage(v.sysid)
@@ -358,7 +397,17 @@ class FormationController:
             self._command(v.sysid, _M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         elif v.phase == "takeoff":
             self._command(v.sysid, _M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
-                          self.p["FORM_TKOFF_ALT"])
+                          self.core.takeoff_alt_m(v.sysid))
+
+    @staticmethod
+    def _land_request(v: VehicleLink) -> tuple[float, float, float]:
+        """DO_SET_MODE params 1-3 for this autopilot's LAND mode."""
+        if v.px4:
+            return tuple(float(x) for x in mavutil.px4_map["LAND"])
+        mapping = mavutil.mode_mapping_byname(v.mav_type) or {}
+        if "LAND" not in mapping:
+            raise FormationError(f"vehicle {v.sysid}: no LAND mode for MAV_TYPE {v.mav_type}")
+        return float(_M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mapping["LAND"]), 0.0
 
     def _command(self, sysid: int, command: int, *params: float) -> None:
         p = [float(x) for x in params] + [0.0] * (7 - len(params))

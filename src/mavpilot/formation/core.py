@@ -29,6 +29,13 @@ point where it was (kind ``"hold"``) until the leader is heard again.
 Follower silent for more than FORM_FOL_TMO_S: dropped (event ``link_lost``),
 its slot kept empty (or, with FORM_CLOSE_UP = 1, the others move up);
 it stays a fixed obstacle at its last position for 10 timeouts.
+
+Followers the tool takes off form up by height layers (:mod:`.formup`):
+:meth:`FormationCore.takeoff_alt_m` plans them, :attr:`FormationCore.starting`
+(set by the caller: followers still in start-up) makes the others wait.
+Minimum separation is recorded twice: among the leader and engaged followers
+(the formation, reset with the flight metrics) and among *every* vehicle
+heard, on the ground, climbing, lost or landing (the whole flight, never reset).
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from mavpilot.formation.formup import formup_goal, plan_layers
 from mavpilot.formation.metrics import FormationMetrics
 from mavpilot.formation.separation import plan_separated
 from mavpilot.formation.shapes import (FormationError, check_frame, check_offsets, default_params,
@@ -114,6 +122,9 @@ class FormationCore:
         self._fyaw = math.nan  # formation heading (rad) at fleet time _fyaw_t_s
         self._fyaw_t_s = math.nan
         self._fyaw_rate = 0.0  # rad/s, held until the next step
+        self.starting: set[int] = set()  # followers still in start-up (caller's state machine)
+        self.layers: dict[int, int] = {}  # form-up layer of every follower taken off by the tool
+        self._forming: set[int] = set()  # of those, not yet formed
         self.set_formation(shape=shape, offsets=offsets, frame=frame)
         self.p.subscribe(self._on_param, "FORM_")
 
@@ -153,14 +164,47 @@ class FormationCore:
         tr = self.tracks[sysid]
         tr.yaw_rad, tr.yaw_rate_rad_s = float(yaw_rad), float(yaw_rate_rad_s)
 
-    def observe_truth(self, sysid: int, pos_ned_m, vel_ned_m_s) -> None:
-        """Simulator truth (SIM_STATE), stamped with the vehicle's latest report time."""
+    def observe_truth(self, sysid: int, pos_ned_m, vel_ned_m_s, t_fleet_s: float | None = None) -> None:
+        """Simulator truth (SIM_STATE), stamped with the vehicle's latest report time (or
+        ``t_fleet_s``: truth of a vehicle whose own reports are not heard, e.g. a cut link)."""
         if sysid not in self.tracks or not self.tracks[sysid].known:
             return
         tr = self.tracks[sysid]
         tr.truth_pos_ned_m = check_vec3("truth pos_ned_m", pos_ned_m)
         tr.truth_vel_ned_m_s = check_vec3("truth vel_ned_m_s", vel_ned_m_s)
-        tr.truth_t_s = self.clock.latest_s(sysid)
+        tr.truth_t_s = self.clock.latest_s(sysid) if t_fleet_s is None else float(t_fleet_s)
+
+    # -- form-up (see :mod:`.formup`) ------------------------------------------------
+    def ready_for_takeoff(self) -> bool:
+        """Layers can be planned (the leader is known), or form-up by layers is off."""
+        return self.p["FORM_LAYER_M"] <= 0 or (self.tracks[self.leader].known and math.isfinite(self.clock.now_s))
+
+    def takeoff_alt_m(self, sysid: int) -> float:
+        """Take-off height (m above its home) of follower ``sysid``: FORM_TKOFF_ALT plus its layer.
+
+        The first call plans the layers of every follower known then (slots
+        as they stand, launch points where the followers are); a follower
+        first heard later gets a layer of its own. It then forms up by layer.
+        """
+        layer_m = self.p["FORM_LAYER_M"]
+        if sysid not in self.followers:
+            raise FormationError(f"{sysid} is not a follower of this formation")
+        if layer_m > 0 and sysid not in self.layers and self.ready_for_takeoff():
+            if not self.layers:
+                known = [s for s in self.followers if self.tracks[s].known]
+                slots, _, _ = self._slots(self.clock.now_s)
+                clear_m = self.p["FORM_MIN_SEP_M"] + self.p["FORM_SEP_BUF_M"] + self.p["FORM_CAPTURE_M"]
+                plan = plan_layers([self.tracks[s].pos_ned_m for s in known],
+                                   [slots[self.followers.index(s)] for s in known],
+                                   self.tracks[self.leader].pos_ned_m, clear_m)
+                self.layers.update({s: int(k) for s, k in zip(known, plan)})
+                self._forming.update(known)
+                self.metrics.add_event(self.clock.now_s, self.leader, "formup_layers",
+                                       ", ".join(f"{s}:{k}" for s, k in self.layers.items()))
+            if sysid not in self.layers:
+                self.layers[sysid] = max(self.layers.values(), default=-1) + 1
+                self._forming.add(sysid)
+        return self.p["FORM_TKOFF_ALT"] + self.layers.get(sysid, 0) * layer_m
 
     def engage(self, sysid: int, on: bool = True) -> None:
         """Mark a follower ready for formation targets (airborne, in its guided mode)."""
@@ -230,6 +274,7 @@ class FormationCore:
         self._advance_heading(now)
         self._advance_offsets(dt)
         self._record_separation(now)
+        self._record_fleet_separation(now)
         live = [s for s in self.followers if s in self.engaged and s not in self.lost and self.tracks[s].known]
         if not live:
             return []
@@ -241,7 +286,18 @@ class FormationCore:
         idx = [self.followers.index(s) for s in live]
         horizon = self.p["FORM_SEP_HORZ_S"]
         pos = np.array([self.tracks[s].position_at(now) for s in live])
-        move = (slot_vel[idx] + self.p["FORM_KP"] * (slot_pos[idx] - pos)) * horizon
+        goal, vel_ff = slot_pos[idx].copy(), slot_vel[idx].copy()
+        capture_m = self.p["FORM_CAPTURE_M"]
+        wait = bool(self.starting - set(self.lost))
+        for n, s in enumerate(live):
+            if s in self._forming:
+                goal[n], moving = formup_goal(pos[n], goal[n], self.layers[s], self.p["FORM_LAYER_M"], wait,
+                                              capture_m)
+                vel_ff[n] *= moving
+                if np.linalg.norm(slot_pos[idx[n]] - pos[n]) <= capture_m:
+                    self._forming.discard(s)
+                    self.metrics.add_event(now, s, "formed", f"from layer {self.layers[s]}")
+        move = (vel_ff + self.p["FORM_KP"] * (goal - pos)) * horizon
         norm = np.linalg.norm(move, axis=1, keepdims=True)
         cap = self.p["FORM_SPD_MAX"] * horizon
         move *= np.minimum(1.0, cap / np.maximum(norm, 1e-9))
@@ -249,9 +305,8 @@ class FormationCore:
         end, limited = plan_separated(pos, pos + move, sep_m, self._obstacles(now, live), evade_m=min(cap, sep_m))
         out = []
         step_s = 1.0 / self.p["FORM_RATE_HZ"]
-        capture_m = self.p["FORM_CAPTURE_M"]
         for n, (s, i) in enumerate(zip(live, idx)):
-            if not limited[n] and np.linalg.norm(slot_pos[i] - pos[n]) <= capture_m:
+            if s not in self._forming and not limited[n] and np.linalg.norm(slot_pos[i] - pos[n]) <= capture_m:
                 # Aim FORM_LEAD_S ahead along the slot's motion: the vehicle's own loops lag a moving target.
                 lead_pos = slot_pos[i] + slot_vel[i] * self.p["FORM_LEAD_S"]
                 out.append(FollowerCommand(s, now, lead_pos, slot_vel[i], yaw, "track"))
@@ -407,3 +462,14 @@ class FormationCore:
         truth = all(self.tracks[s].truth_pos_ned_m is not None for s in ids)
         pos = np.array([self.tracks[s].position_at(now, truth) for s in ids])
         self.metrics.add_separation(now, ids, pos, "truth" if truth else "reported")
+
+    def _record_fleet_separation(self, now: float) -> None:
+        # Every vehicle, whatever its state: truth when any has it (fresh within FORM_FOL_TMO_S),
+        # else fresh reports. A vehicle that stops sending drops out rather than freezing.
+        tmo = self.p["FORM_FOL_TMO_S"]
+        trs = [(s, tr) for s, tr in self.tracks.items() if tr.known]
+        truth = [(s, tr) for s, tr in trs if tr.truth_pos_ned_m is not None and now - tr.truth_t_s <= tmo]
+        use = truth if truth else [(s, tr) for s, tr in trs if now - tr.t_s <= tmo]
+        if len(use) >= 2:
+            pos = np.array([tr.position_at(now, bool(truth)) for _, tr in use])
+            self.metrics.add_separation(now, [s for s, _ in use], pos, "truth" if truth else "reported", fleet=True)

@@ -11,7 +11,9 @@ addresses may be given (e.g. ``tcp:127.0.0.1:5760,tcp:127.0.0.1:5770``).
 
 :meth:`MavRouter.cut` simulates a lost radio link for one vehicle: its
 messages are dropped on arrival and nothing is sent to its address (on a
-shared mavutil peer, broadcasts still reach it: say so in tests).
+shared mavutil peer, broadcasts still reach it: say so in tests). A cut
+vehicle's SIM_STATE (simulator truth, not radio traffic) is kept aside in
+:attr:`MavRouter.cut_truth` for the whole-flight separation record only.
 All encoding and decoding is pymavlink's (ardupilotmega dialect, MAVLink 2).
 """
 
@@ -116,6 +118,7 @@ class MavRouter:
         self.cut_ids: set[int] = set()
         self.mav = mavlink2.MAVLink(None, srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
         self.dropped = 0
+        self.cut_truth: list = []  # SIM_STATE of cut vehicles, for scoring only (take with take_cut_truth)
 
     def poll(self, timeout_s: float) -> list:
         """Messages from every link (waits up to ``timeout_s`` for the first)."""
@@ -130,10 +133,17 @@ class MavRouter:
                 sid = msg.get_srcSystem()
                 if sid in self.cut_ids:
                     self.dropped += 1
+                    if msg.get_type() == "SIM_STATE" and len(self.cut_truth) < 1000:
+                        self.cut_truth.append(msg)
                     continue
                 if sid != GCS_SYSID:
                     self.where[sid] = (k, peer)
                 out.append(msg)
+        return out
+
+    def take_cut_truth(self) -> list:
+        """SIM_STATE messages of cut vehicles received since the last call."""
+        out, self.cut_truth = self.cut_truth, []
         return out
 
     def _encode(self, msg) -> bytes:

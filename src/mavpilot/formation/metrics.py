@@ -32,6 +32,9 @@ class FormationMetrics:
     position plus the rotated *nominal* offset, before any separation
     correction), sampled at each follower position report. ``source`` per
     follower says whether truth (SIM_STATE) or reported positions were used.
+    Two minimum separations: ``min_sep_*`` among the formation (leader and
+    engaged followers; reset by :meth:`reset_flight`) and :attr:`fleet` among
+    every vehicle heard, from the first report on (the whole flight; never reset).
     """
 
     errors: dict[int, _ErrAcc] = field(default_factory=dict)
@@ -41,13 +44,15 @@ class FormationMetrics:
     min_sep_t_s: float = math.nan
     min_sep_source: str = ""
     events: list[dict] = field(default_factory=list)
+    fleet: dict = field(default_factory=lambda: {"m": math.inf, "pair": None, "t_s": math.nan, "source": ""})
 
     def add_error(self, sysid: int, err_m: float, source: str) -> None:
         self.errors.setdefault(sysid, _ErrAcc()).add(float(err_m))
         self.sources[sysid] = source
 
-    def add_separation(self, t_s: float, ids, pos_ned_m: np.ndarray, source: str) -> None:
-        """Record the closest pair among ``pos_ned_m`` (k, 3) of vehicles ``ids``."""
+    def add_separation(self, t_s: float, ids, pos_ned_m: np.ndarray, source: str, fleet: bool = False) -> None:
+        """Record the closest pair among ``pos_ned_m`` (k, 3) of vehicles ``ids`` (``fleet``: in the
+        whole-flight record of every vehicle rather than the formation's)."""
         k = len(ids)
         if k < 2:
             return
@@ -55,6 +60,11 @@ class FormationMetrics:
         d[np.arange(k), np.arange(k)] = np.inf
         flat = int(np.argmin(d))
         i, j = divmod(flat, k)
+        if fleet:
+            if d[i, j] < self.fleet["m"]:
+                self.fleet = {"m": float(d[i, j]), "pair": (int(ids[i]), int(ids[j])), "t_s": float(t_s),
+                              "source": source}
+            return
         if d[i, j] < self.min_sep_m:
             self.min_sep_m = float(d[i, j])
             self.min_sep_pair = (int(ids[i]), int(ids[j]))
@@ -80,6 +90,10 @@ class FormationMetrics:
                 "min_separation_pair": list(self.min_sep_pair) if self.min_sep_pair else None,
                 "min_separation_t_s": None if math.isnan(self.min_sep_t_s) else round(self.min_sep_t_s, 2),
                 "min_separation_source": self.min_sep_source,
+                "flight_min_separation_m": None if math.isinf(self.fleet["m"]) else round(self.fleet["m"], 3),
+                "flight_min_separation_pair": list(self.fleet["pair"]) if self.fleet["pair"] else None,
+                "flight_min_separation_t_s": None if math.isnan(self.fleet["t_s"]) else round(self.fleet["t_s"], 2),
+                "flight_min_separation_source": self.fleet["source"],
                 "events": list(self.events)}
 
 
@@ -93,6 +107,11 @@ def format_table(summary: dict) -> str:
     lines.append("minimum separation: " + ("n/a" if ms is None else
                  f"{ms:.2f} m between {pair[0]} and {pair[1]} at t={summary['min_separation_t_s']} s "
                  f"({summary['min_separation_source']})"))
+    fm = summary.get("flight_min_separation_m")
+    if fm is not None:
+        fp = summary["flight_min_separation_pair"]
+        lines.append(f"minimum separation since the first report, every vehicle: {fm:.2f} m between {fp[0]} and "
+                     f"{fp[1]} at t={summary['flight_min_separation_t_s']} s ({summary['flight_min_separation_source']})")
     for ev in summary["events"]:
         lines.append(f"event t={ev['t_s']:.1f} s  vehicle {ev['sysid']}: {ev['event']} {ev['detail']}".rstrip())
     return "\n".join(lines)

@@ -136,6 +136,8 @@ def param_defs() -> list[ParamDef]:
         P("FORM_LDR_TMO_S", 3.0, 0.2, 60, "s", "leader silent this long (vehicle time): followers hold"),
         P("FORM_FOL_TMO_S", 3.0, 0.2, 60, "s", "follower silent this long (vehicle time): dropped"),
         P("FORM_TKOFF_ALT", 10.0, 1, 500, "m", "follower takeoff altitude above its home"),
+        P("FORM_LAYER_M", 6.0, 0.0, 100, "m", "form-up layer height: followers whose paths from launch "
+          "to slot conflict climb to different layers (0: off, all fly at the slot height)"),
         P("FORM_TKOFF_TMO_S", 5.0, 1, 120, "s", "follower still on the ground this long (vehicle time) "
           "after its take-off was accepted: take-off sent again"),
         P("FORM_CLOSE_UP", 0.0, 0, 1, "", "1: remaining followers move up into a lost one's slot"),
