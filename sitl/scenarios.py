@@ -198,12 +198,13 @@ def sysid_script(channels, hold_mode: int, sysid_mode: int, sid: dict[str, float
 # Rest before each signal (SID_LEAD_S) exceeds the 3 s the sweep record keeps after it.
 _HELI_SID = {"SID_F0_HZ": 0.2, "SID_F1_HZ": 2.0, "SID_T_S": 60.0, "SID_LEAD_S": 5.0,
              "SID_DBL_S": 1.0, "SID_TAIL_S": 8.0, "SID_TAPER": 0.0, "SID_HOLD_S": 0.0}
-# (8)'s DC gain needs excitation below ~0.1 Hz: f0 = 0.1 Hz, a longer sweep and doublet.
-_WING_SID = {"SID_F0_HZ": 0.1, "SID_F1_HZ": 2.0, "SID_T_S": 90.0, "SID_LEAD_S": 5.0,
+# (7)'s phugoid-like real pole and (8)'s DC gain need excitation well below 0.1 Hz:
+# f0 = 0.04 Hz over 150 s at amplitude 0.2 (docs/sysid.md, "Wing").
+_WING_SID = {"SID_F0_HZ": 0.04, "SID_F1_HZ": 2.0, "SID_T_S": 150.0, "SID_LEAD_S": 5.0,
              "SID_DBL_S": 2.0, "SID_TAIL_S": 10.0, "SID_TAPER": 0.0, "SID_HOLD_S": 0.0}
 _heli_sid, _heli_end = sysid_script([(0, 0.1), (1, 0.1), (2, 0.05), (3, 0.08)],
                                     COPTER_LOITER, COPTER_SYSTEMID, _HELI_SID)
-_wing_sid, _wing_end = sysid_script([(0, 0.1), (1, 0.1)], PLANE_FBWB, PLANE_SYSTEMID, _WING_SID)
+_wing_sid, _wing_end = sysid_script([(0, 0.3), (1, 0.3)], PLANE_FBWB, PLANE_SYSTEMID, _WING_SID)
 _add(Scenario(
     "sysid", "helicopter", _heli_end,
     "System identification: hover in LOITER at 10 m, then SYSTEMID on d_lat, d_lon, d_col, "
@@ -216,7 +217,8 @@ _add(Scenario(
 _add(Scenario(
     "sysid", "fixed_wing", _wing_end,
     "System identification: level flight at 120 m (FBWB), then SYSTEMID on elevon_left and "
-    "elevon_right in turn (0.1-2 Hz sweep then a doublet, amplitude 0.1 = 2 deg, rest between); "
+    "elevon_right in turn (0.04-2 Hz 150 s sweep then a doublet, amplitude 0.2 = 4 deg, rest "
+    "between); "
     "sensor noise, calm air. Fly with flight_log= for `mavpilot sysid`.",
     start={"airborne": True, "alt_m": 120.0},
     script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_FBWB})) + _wing_sid,

@@ -25,9 +25,11 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, help="identified vehicle file to write")
     p.add_argument("--validate-log", default=None, help="log with the held-out doublets (default: LOG)")
     p.add_argument("--plots", default=None, metavar="DIR")
-    p.add_argument("--log-rate", type=float, default=50.0)
+    p.add_argument("--log-rate", type=float, default=None, help="default 50 Hz helicopter, 30 Hz wing")
     p.add_argument("--rate", type=float, default=5.0, help="ARX fit rate (wing)")
     p.add_argument("--use-doublets", action="store_true", help="wing: fit on doublets too")
+    p.add_argument("--wing-method", choices=["oe", "arx"], default="oe",
+                   help="wing: output error on Euler rates (oe) or ARX on gyro rates (arx)")
     args = p.parse_args(argv)
 
     from mavpilot.models import VehicleFileError, load_vehicle
@@ -39,16 +41,20 @@ def main(argv=None) -> int:
         data = pipeline.load(args.log, base, args.log_rate)
         report = {"segments": [s.as_dict() for s in find_segments(data)]}
         kinds = ("sweep", "doublet") if args.use_doublets and base.kind != "helicopter" else ("sweep",)
-        sets = pipeline.prepared(data, base, kinds=kinds)
+        outs = "euler" if args.wing_method == "oe" else "rates"
+        sets = pipeline.prepared(data, base, kinds=kinds, wing_outputs=outs)
         if base.kind == "helicopter":
             A, B, fit = pipeline.fit_heli(sets, base)
             new = vehicle_out.write_heli(base, A, B, args.out, {"log": args.log, "method": "freq"})
+        elif args.wing_method == "oe":
+            models, fit = pipeline.fit_wing_oe(sets, base)
+            new = vehicle_out.write_wing(base, models, args.out, {"log": args.log, "method": "oe"})
         else:
             _, models, fit = pipeline.fit_wing(sets, fit_rate_hz=args.rate)
             new = vehicle_out.write_wing(base, models, args.out, {"log": args.log, "method": "arx"})
         report["fit"] = fit
         vdata = pipeline.load(args.validate_log, new, args.log_rate) if args.validate_log else data
-        report["validation"] = pipeline.validate(vdata, new, args.plots)
+        report["validation"] = pipeline.validate(vdata, new, args.plots, wing_outputs=outs)
         report["out"] = args.out
     except (VehicleFileError, ValueError) as exc:  # LogError, NoExcitationError, FitError are ValueErrors
         print(f"sysid_pipeline: error: {exc}", file=sys.stderr)

@@ -85,7 +85,7 @@ def test_wing_arx_fit_from_flight_log(tmp_path, capsys, wing, simulate_tf):
             w.log_tick(int(k * dt * 1e6), st, ActuatorControls(0, np.array([dl[k], dr[k], 0.5])))
     out = tmp_path / "wing_id.toml"
     assert main(["sysid", "fit", str(path), "--vehicle", "elevon", "--out", str(out), "--log-rate", "5",
-                 "--use-doublets", "--json"]) == 0
+                 "--method", "arx", "--use-doublets", "--json"]) == 0
     capsys.readouterr()
     v = load_vehicle(out)
     for name in ("q_dA", "p_dD", "r_dD"):

@@ -17,7 +17,8 @@ def add_subcommands(parser, handler) -> None:
     def common(p, vehicle_default):
         p.add_argument("log", help=".tlog file (ground-station telemetry or the flight log)")
         p.add_argument("--vehicle", default=vehicle_default, help="vehicle name or .toml path")
-        p.add_argument("--log-rate", type=float, default=50.0, help="resampling rate of the log (Hz)")
+        p.add_argument("--log-rate", type=float, default=None,
+                       help="resampling rate of the log (Hz; default 50 helicopter, the 30 Hz ticks wing)")
         p.add_argument("--truth", action="store_true", help="use SIM_STATE truth instead of the estimator")
         p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -29,11 +30,15 @@ def add_subcommands(parser, handler) -> None:
     p = sub.add_parser("fit", help="identify a model from the sweeps and write a vehicle file",
                        description="Fit the base vehicle's model to the log's sweeps: helicopter: "
                                    "frequency-domain fit of the 11-state model entries; wing: MIMO ARX "
-                                   "(7)-(9). Writes a vehicle file that fly/sitl/design accept.")
+                                   "(7)-(9) by output error on Euler rates (oe, (7) and (8); (9) kept from the base) "
+                                   "or MIMO ARX on gyro rates (arx, the paper's method). Writes a vehicle "
+                                   "file that fly/sitl/design accept.")
     common(p, "heli")
     p.add_argument("--out", required=True, metavar="NEW.toml", help="vehicle file to write")
-    p.add_argument("--method", choices=["arx", "freq"], default=None,
-                   help="arx (wing default) or freq (helicopter default)")
+    p.add_argument("--method", choices=["oe", "arx", "freq"], default=None,
+                   help="oe (wing default), arx (wing, gyro q p r = (7)-(9) as on the MP2028) or freq (helicopter)")
+    p.add_argument("--cr-max", type=float, default=None,
+                   help="oe: a real pole with a larger Cramer-Rao bound (%%) is fixed at the base file's (off)")
     p.add_argument("--na", type=int, default=3, help="ARX denominator order")
     p.add_argument("--nb", type=int, default=2, help="ARX numerator length")
     p.add_argument("--nk", type=int, default=1, help="ARX input delay (samples)")
@@ -47,6 +52,8 @@ def add_subcommands(parser, handler) -> None:
                        description="Fit percentage and one-step-ahead error on the doublet segments.")
     common(p, "heli")
     p.add_argument("--plots", metavar="DIR", default=None, help="write measured-vs-simulated PNGs here")
+    p.add_argument("--wing-outputs", choices=["euler", "rates"], default="euler",
+                   help="wing: compare Euler rates (the oe models' outputs) or gyro q p r (arx)")
     p.set_defaults(func=handler("mavpilot.sysid.cli:validate_main"))
 
 
@@ -99,14 +106,15 @@ def fit_main(args) -> int:
     from mavpilot.sysid.segments import NoExcitationError
 
     vehicle, data = _load(args)
-    method = args.method or ("freq" if vehicle.kind == "helicopter" else "arx")
+    method = args.method or ("freq" if vehicle.kind == "helicopter" else "oe")
     try:
         f0, f1 = (float(x) for x in args.band.split(","))
     except ValueError:
         raise _err(f"--band {args.band!r}: expected F0,F1 in Hz") from None
     try:
         kinds = ("sweep", "doublet") if args.use_doublets and vehicle.kind != "helicopter" else ("sweep",)
-        sets = pipeline.prepared(data, vehicle, kinds=kinds)
+        outs = "euler" if method == "oe" else "rates"
+        sets = pipeline.prepared(data, vehicle, kinds=kinds, wing_outputs=outs)
         info = {"log": str(args.log), "method": method, "segments": len(sets)}
         if vehicle.kind == "helicopter":
             if method != "freq":
@@ -114,9 +122,13 @@ def fit_main(args) -> int:
             A, B, report = pipeline.fit_heli(sets, vehicle, f0, f1)
             info["changed"] = report.get("changed", [])
             vehicle_out.write_heli(vehicle, A, B, args.out, info)
+        elif method == "oe":
+            models, report = pipeline.fit_wing_oe(sets, vehicle, cr_max_percent=args.cr_max)
+            info.update(rate_hz=sets[0].rate_hz, fixed=[k for k, v in report.items() if v["fixed_poles_s"]])
+            vehicle_out.write_wing(vehicle, models, args.out, info)
         else:
             if method != "arx":
-                raise _err("wing identification uses --method arx (the P15035 (7)-(9) structure)")
+                raise _err("wing identification uses --method oe or arx (the P15035 (7)-(9) structure)")
             _, models, report = pipeline.fit_wing(sets, args.na, args.nb, args.nk, args.rate)
             info.update(na=args.na, nb=args.nb, nk=args.nk, rate_hz=args.rate)
             vehicle_out.write_wing(vehicle, models, args.out, info)
@@ -128,7 +140,9 @@ def fit_main(args) -> int:
         lines += [f"  {k:12s} {report['params'][k]:12.5g}  (base {report['base'][k]:.5g}, CR {cr[k]:.1f} %)"
                   for k in report.get("free", [])]
     else:
-        lines += [f"  {k}: poles {v['poles']} dc {v['dc_gain']:.4g}" for k, v in report.items()]
+        lines += [f"  {k}: poles {v['poles']} dc {v['dc_gain']:.4g}"
+                  + (f" (fixed {v['fixed_poles_s']} rad/s)" if v.get("fixed_poles_s") else "")
+                  for k, v in report.items()]
     _print(args, {"out": args.out, "method": method, "report": report}, lines)
     return 0
 
@@ -139,7 +153,8 @@ def validate_main(args) -> int:
 
     vehicle, data = _load(args)
     try:
-        res = pipeline.validate(data, vehicle, args.plots)
+        wo = args.wing_outputs if vehicle.kind != "helicopter" else "rates"
+        res = pipeline.validate(data, vehicle, args.plots, wing_outputs=wo)
     except (NoExcitationError, ValueError) as exc:
         raise _err(exc) from None
     lines = []

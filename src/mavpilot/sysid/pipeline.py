@@ -7,7 +7,11 @@ Wing (``kind = "fixed_wing"``): elevons -> dA = (dL + dR)/2, dD = dL - dR in
 degrees (``[mixing].elevon_max_deg``), outputs q p r in deg/s, as the P15035
 models are identified; MIMO ARX at the fit rate (default 5 Hz, na 3, nb 2, nk 1).
 
-Wing outputs ``"rates"`` (default): gyro q p r, as on the real wing.
+Wing outputs ``"euler"``: theta_dot phi_dot psi_dot from the logged body
+rates and attitude, for the output-error fit of (7), (8)
+(:mod:`mavpilot.sysid.wing_oe`, :func:`fit_wing_oe`; the default method of
+``mavpilot sysid fit`` for a wing, log read at the 30 Hz tick rate).
+Wing outputs ``"rates"``: gyro q p r, as on the real wing (the ARX path).
 ``"angles"``: theta, phi (and gyro r) with the vehicle file's rate-to-angle
 maps ``theta_q``, ``phi_p`` divided out at the 5 Hz grid
 (:func:`angle_maps`), meant to give the models' own q, p from the SITL
@@ -27,6 +31,7 @@ import numpy as np
 from mavpilot.sysid import arx as arx_mod
 from mavpilot.sysid import segments as sg
 from mavpilot.sysid import validate as va
+from mavpilot.sysid import wing_oe as wo
 from mavpilot.sysid.logread import read_log
 
 HELI_OUT = ("p", "q", "r", "w")
@@ -60,7 +65,16 @@ def undo_angle_maps(y: np.ndarray, maps: dict | None, rate_hz: float) -> np.ndar
     return y
 
 
-def load(log, vehicle, rate_hz: float = 50.0, use_truth: bool = False):
+def default_log_rate(vehicle) -> float:
+    """Resampling rate of the log (Hz): 50 for the helicopter; the wing's inner-loop rate (30 Hz
+    ticks: the output-error fit wants the ticks' own grid and the inputs held between them)."""
+    if vehicle.kind == "helicopter":
+        return 50.0
+    return float(vehicle.get("controllers", "pitch", "rate_hz", default=30.0))
+
+
+def load(log, vehicle, rate_hz: float | None = 50.0, use_truth: bool = False):
+    rate_hz = default_log_rate(vehicle) if rate_hz is None else rate_hz
     lo, hi = vehicle.actuator_limits()
     return read_log(log, rate_hz, vehicle.section("actuators")["names"], lo, hi, use_truth=use_truth)
 
@@ -81,8 +95,8 @@ def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: flo
 
     ``wing_outputs``: ``"rates"`` (q p r) or ``"angles"`` (theta phi r), degrees (module docstring).
     """
-    if wing_outputs not in ("rates", "angles"):
-        raise ValueError(f"wing_outputs must be 'rates' or 'angles', got {wing_outputs!r}")
+    if wing_outputs not in ("rates", "angles", "euler"):
+        raise ValueError(f"wing_outputs must be 'rates', 'angles' or 'euler', got {wing_outputs!r}")
     segs = []
     for s in sg.find_segments(data):
         # one record per excitation: a mixed input (both elevons) shows on two channels at once
@@ -93,7 +107,9 @@ def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: flo
     if vehicle.kind == "helicopter":
         return [sg.prepare(data, s, range(4), HELI_OUT, pre_s, cutoff_hz) for s in segs]
     out = []
-    outs = WING_OUT if wing_outputs == "rates" else WING_ANGLE_OUT
+    outs = {"rates": WING_OUT, "angles": WING_ANGLE_OUT, "euler": wo.EULER_OUT}[wing_outputs]
+    if wing_outputs == "euler" and "theta_dot" not in data.outputs:
+        wo.add_euler_rates(data)
     for s in segs:
         d = sg.prepare(data, s, [0, 1], outs, pre_s, cutoff_hz, input_transform=wing_transform(vehicle))
         d.y = np.degrees(d.y)
@@ -145,6 +161,43 @@ def fit_wing(sets, na=3, nb=2, nk=1, fit_rate_hz=5.0, resample="pick", maps: dic
                         "poles": [str(np.round(p, 4)) for p in m.poles(i)], "dc_gain": m.dc_gain(i, j),
                         "sigma": float(m.sigma[i])}
     return m, models, report
+
+
+def fit_wing_oe(sets, vehicle, cr_max_percent: float | None = None, fixed_poles=None):
+    """(7) ``q_dA``, (8) ``p_dD`` by output error on Euler-rate sets (``wing_outputs="euler"``).
+
+    With ``cr_max_percent`` set (default off), a real pole whose Cramer-Rao
+    bound exceeds it is taken as not identified by the data (P15035 (8)'s 0.912 nearly cancels its zero 0.9044):
+    it is fixed at the base file's nearest real pole and the rest refitted
+    (``report[name]["fixed_poles_s"]``, ``"refit_reason"``). ``fixed_poles``
+    (name -> continuous poles) fixes poles up front. (9) ``r_dD`` is not
+    fitted: no sensed output of the SITL plant follows it (docs/sysid.md);
+    the vehicle file keeps the base file's.
+    Returns (models, report) as :func:`mavpilot.sysid.wing_oe.fit_models`.
+    """
+    fixed = dict(fixed_poles or {})
+    models, report = wo.fit_models(sets, vehicle, fixed_poles=fixed)
+    refit = {}
+    for name, rep in report.items():
+        if name in fixed:
+            continue
+        poles_s = np.array([complex(p) for p in rep["poles_s"]])
+        for p, cr in zip(poles_s, rep["cr_poles_percent"]):
+            if cr_max_percent is not None and abs(p.imag) < 1e-9 and cr > cr_max_percent:
+                base = wo.model_poles_s((None, np.asarray(vehicle.tf(name).den, float), vehicle.tf(name).dt_s))
+                real = base[np.abs(base.imag) < 1e-9].real
+                if real.size:
+                    refit[name] = ([float(real[np.argmin(np.abs(real - p.real))])],
+                                   f"real pole {p.real:.4g} rad/s has a Cramer-Rao bound of {cr:.0f} % "
+                                   f"(> {cr_max_percent:g} %): fixed at the base file's")
+    if refit:
+        m2, r2 = wo.fit_models(sets, vehicle, fixed_poles={**fixed, **{k: v[0] for k, v in refit.items()}},
+                                 names=list(refit))
+        for name, (_, why) in refit.items():
+            r2[name]["refit_reason"] = why
+            r2[name]["free_fit"] = {k: report[name][k] for k in ("poles", "poles_s", "dc_gain", "cr_poles_percent")}
+            models[name], report[name] = m2[name], r2[name]
+    return models, report
 
 
 def heli_sim(vehicle, d):
@@ -204,6 +257,12 @@ def validate(data, vehicle, plots_dir=None, wing_outputs: str = "rates") -> list
             ysim = heli_sim(vehicle, d)
             y, u, t, yone = d.y, d.u, d.t_s, None
             names = list(HELI_OUT)
+        elif wing_outputs == "euler":
+            u, t, yone = d.u, d.t_s, None
+            names = [wo.EULER_OUT[c] for c, _, _ in wo.OE_MODELS.values()]
+            y = np.column_stack([d.y[:, c] for c, _, _ in wo.OE_MODELS.values()])
+            ysim = np.column_stack([wo.rate_response_z(vehicle, n, d.u[:, j], d.rate_hz)
+                                    for n, (_, j, _) in wo.OE_MODELS.items()])
         else:
             u, y, ysim, yone, dt = wing_sim(vehicle, d, 5.0, maps)
             t = d.t_s[0] + dt * np.arange(y.shape[0])
@@ -212,6 +271,8 @@ def validate(data, vehicle, plots_dir=None, wing_outputs: str = "rates") -> list
         # the output the excited channel drives (others respond weakly; their fit % means little)
         primary = {"d_lat": "p", "d_lon": "q", "d_ped": "r", "d_col": "w",
                    "elevon_left": "q", "elevon_right": "q"}.get(d.segment.channel_name)
+        if wing_outputs == "euler" and primary == "q":
+            primary = "theta_dot"
         if primary in rep["outputs"]:
             rep["primary_output"] = primary
         if plots_dir is not None:
