@@ -29,7 +29,9 @@ roll/pitch from the AttitudeSetpoint (level by default) plus the hover trim
 attitude learnt while GPS held the vehicle (an addition, ``HCAS_TRIM_TAU``;
 the estimate's level is off by accel bias / g), altitude held on
 the estimator's (baro) altitude with the climb rate from its filtered
-difference. Outputs are increments about trim clipped to ``HELI_SMIN_*`` /
+difference. Take-off (an addition, ``HCAS_LIFT_*``): once per arming a
+collective ramp breaks the skids' contact when the P-only vertical loop
+cannot (:class:`LiftOffRamp`). Outputs are increments about trim clipped to ``HELI_SMIN_*`` /
 ``HELI_SMAX_*`` (the vehicle file's safety range).
 """
 
@@ -75,7 +77,59 @@ _ROWS = [
     ("HCAS_TRIM_TAU", "trim_tau", 0.0, 100.0, "s",
      "hover-trim attitude filter for attitude-only flight (addition; 0 = off, level)"),
     ("HCAS_TRIM_VMAX", "trim_vmax", 0.0, 5.0, "m/s", "trim is learnt below this ground speed"),
+    # Lift-off ramp (addition; see LiftOffRamp). Defaults for vehicle files without the keys.
+    ("HCAS_LIFT_RATE", "lift_rate", 0.0, 1.0, "1/s",
+     "take-off collective ramp rate until the vehicle climbs (addition; 0 = off)", 0.05),
+    ("HCAS_LIFT_MAX", "lift_max", 0.0, 0.5, "", "largest extra collective of the take-off ramp", 0.15),
+    ("HCAS_LIFT_ALT_M", "lift_alt_m", 0.1, 5.0, "m", "climb after which the take-off ramp is done", 0.5),
 ]
+
+
+class LiftOffRamp:
+    """Extra collective (normalised, >= 0) that breaks the skids' contact at take-off.
+
+    On its skids the vehicle cannot move, so the velocity loop sees no
+    velocity error grow: the seed's P-only collective is capped at
+    ``|Kv_z| * v_z_max`` (0.04 with the seed's gains). The cyclic the law
+    applies on the ground (chasing an estimated tilt of a degree that the
+    skids do not let it correct) couples into heave through the model's
+    ``Z_lat``/``Z_lon`` and flapping terms, and from about 1 deg of roll error
+    that outweighs the 0.04: the vehicle stays down for good. So, once per
+    arming, while a climb is commanded and the vehicle climbs at less than
+    half of it, ``extra`` grows at ``rate_per_s`` up to ``max``; it is
+    released at the same rate once the vehicle climbs at half the command or
+    more, and never used again after the altitude rose ``lift_m`` above where
+    the ramp began (airborne: the seed's loop alone from then on). Rate 0
+    turns it off.
+    """
+
+    __slots__ = ("rate_per_s", "max", "lift_m", "extra", "_start_d", "airborne")
+
+    def __init__(self) -> None:
+        self.rate_per_s, self.max, self.lift_m = 0.0, 0.0, 0.5
+        self.reset()
+
+    def reset(self) -> None:
+        """Grounded again (at arming): the next commanded climb may ramp."""
+        self.extra = 0.0
+        self._start_d = math.nan
+        self.airborne = False
+
+    def update(self, down_m: float, vel_d_m_s: float, vref_d_m_s: float, dt: float) -> float:
+        """Extra collective for this step; NED down position, velocity and velocity reference."""
+        step = self.rate_per_s * dt
+        if self.airborne or step <= 0.0:
+            self.extra = max(self.extra - step, 0.0) if step > 0.0 else 0.0
+            return self.extra
+        if vref_d_m_s < 0.0 and -vel_d_m_s < -0.5 * vref_d_m_s:  # climb commanded, not following
+            if not math.isfinite(self._start_d):
+                self._start_d = down_m
+            self.extra = min(self.extra + step, self.max)
+        else:
+            self.extra = max(self.extra - step, 0.0)
+        if math.isfinite(self._start_d) and self._start_d - down_m > self.lift_m:
+            self.airborne = True
+        return self.extra
 
 
 class CascadedLaw(Law):
@@ -95,6 +149,7 @@ class CascadedLaw(Law):
         self._need_reset = True
         self.yaw = hc.YawLoop()
         self.trim = hc.TrimLearner()
+        self.lift = LiftOffRamp()
         self._vff_last = [math.nan] * 3
         self._acc_ff = [0.0, 0.0, 0.0]
         self._u = [0.0, 0.0, 0.0, 0.0]
@@ -142,6 +197,8 @@ class CascadedLaw(Law):
         self.trim.tau_s, self.trim.v_max_m_s = p["HCAS_TRIM_TAU"], p["HCAS_TRIM_VMAX"]
         self.acc_ff_gain, self.acc_ff_tau = p["HCAS_ACC_FF"], p["HCAS_ACC_FF_TAU"]
         self.acc_ff_max = p["HCAS_ACC_FF_MAX"]
+        self.lift.rate_per_s, self.lift.max = p["HCAS_LIFT_RATE"], p["HCAS_LIFT_MAX"]
+        self.lift.lift_m = p["HCAS_LIFT_ALT_M"]
         self._lo, self._hi = hc.safety_limits(p)
 
     # -- run -----------------------------------------------------------------
@@ -184,6 +241,7 @@ class CascadedLaw(Law):
         e, w, v, pos = hc.read_state(state)
         if self._need_reset:  # armed again: also forget the learnt trim and yaw estimates
             self.trim.reset()
+            self.lift.reset()  # armed on the ground: the next climb may need the ramp
             self.yaw.set_estimate(0.0, 0.0)
             self.reset(state)
         alt_ok = state.altitude_valid and mode.altitude
@@ -204,7 +262,8 @@ class CascadedLaw(Law):
                     vd_ref = -cr
                 else:
                     vd_ref = self.outer.kp_z * (self._z_hold - pos[2])
-                d_col = -self.kv_z * (vd - vd_ref) + self.col_ff * vd_ref
+                d_col = (-self.kv_z * (vd - vd_ref) + self.col_ff * vd_ref
+                         + self.lift.update(pos[2], vd, vd_ref, dt))
             elif math.isfinite(attitude_sp.thrust):
                 d_col = 2.0 * attitude_sp.thrust - 1.0  # 0.5 = hover trim
         else:
@@ -221,6 +280,8 @@ class CascadedLaw(Law):
                 phi_ref += self.acc_ff_gain * ay / 9.81
                 theta_ref -= self.acc_ff_gain * ax / 9.81
             d_col = -self.kv_z * dw + self.col_ff * vref[2]
+            if alt_ok:
+                d_col += self.lift.update(pos[2], v[2], vref[2], dt)
             self.climb.vel_d = v[2]
             self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
         self._att_only = att_only

@@ -288,9 +288,11 @@ def check_dt(t_us: int, last_us: int | None, nominal_s: float) -> float:
 
 
 def param_table(vehicle, section: str, rows, safety: bool = True) -> list:
-    """ParamDefs from ``(NAME, toml_key, min, max, unit, description)`` rows.
+    """ParamDefs from ``(NAME, toml_key, min, max, unit, description[, default])`` rows.
 
-    Defaults come from ``[laws.<section>]`` of the vehicle file; with
+    Defaults come from ``[laws.<section>]`` of the vehicle file; a row with a
+    seventh element uses it when the file has no such key (additions that
+    older vehicle files predate); with
     ``safety`` the shared output-limit parameters ``HELI_SMIN_*`` /
     ``HELI_SMAX_*`` are added with defaults from ``[actuators].safety_min/max``.
     """
@@ -299,10 +301,10 @@ def param_table(vehicle, section: str, rows, safety: bool = True) -> list:
 
     table = vehicle.section("laws", section)
     defs = []
-    for name, key, lo, hi, unit, text in rows:
-        if key not in table:
+    for name, key, lo, hi, unit, text, *fallback in rows:
+        if key not in table and not fallback:
             raise VehicleFileError(f"{vehicle.path}: [laws.{section}] has no {key!r}")
-        defs.append(ParamDef(name, float(table[key]), lo, hi, unit, text))
+        defs.append(ParamDef(name, float(table.get(key, fallback[0] if fallback else 0.0)), lo, hi, unit, text))
     if safety:
         act = vehicle.section("actuators")
         lo_d = act.get("safety_min", act["min"])
