@@ -9,7 +9,14 @@
    each process's CPU time per control step (from /proc, over the same
    window): unlike the speed, it hardly depends on what else the machine
    is running, so it is the number to compare between versions.
-2. At 1x, send ``--commands`` COMMAND_LONGs (REQUEST_MESSAGE for
+2. Where a lockstep step goes: the same plant endpoint and hosted
+   autopilot (with one ground-station link) stepped in *one* process over a
+   socketpair give the compute per step with no process switch; two
+   processes bouncing a HIL-sized frame over loopback TCP give the cost of
+   the two switches a lockstep step needs. On a virtual machine whose idle
+   vCPUs halt, that round trip (and the cold caches after each switch) is
+   a large, fixed part of every step.
+3. At 1x, send ``--commands`` COMMAND_LONGs (REQUEST_MESSAGE for
    AUTOPILOT_VERSION, which every autopilot answers) and print the
    command-to-ACK latency percentiles in wall milliseconds.
 
@@ -92,6 +99,89 @@ def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[
         s.stop()
 
 
+def compute_per_step(vehicle: str, steps: int = 3000) -> float:
+    """CPU us per control step of plant + autopilot + its GCS tick in one process (no switches)."""
+    import socket
+
+    from mavpilot.autopilot import Autopilot
+    from mavpilot.autopilot_host import HostedVehicle
+    from mavpilot.models import load_vehicle
+    from mavpilot.params import ParamStore
+    from sitl.plant_server import VehicleEndpoint
+    from sitl.world import World
+
+    v = load_vehicle(vehicle)
+    world = World(v, start={"airborne": v.kind == "fixed_wing"}, seed=1)
+    plant_sock, ap_sock = socket.socketpair()
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.setblocking(False)
+    ep = VehicleEndpoint(world, 1.0 / STEP_S[vehicle], 0, "127.0.0.1", 1, 10.0)
+    ep.sock = plant_sock
+
+    class _Sim:
+        sock, address = ap_sock, "socketpair"
+
+        def close(self):
+            ap_sock.close()
+
+    hv = HostedVehicle(Autopilot(v, None, ParamStore(), world.home), _Sim(),
+                       [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"], 1)
+    try:
+        hv.hello()
+        ep._wait_heartbeat()
+        ep.pack()
+        t0 = 0.0
+        for k in range(steps + 200):
+            if k == 200:
+                t0 = time.thread_time()
+            ep.send()
+            hv.serve()
+            hv.gcs.tick(hv.t_us)
+            ep.step(ep.actuators()[-1])
+            try:
+                while True:
+                    gcs.recv(65536)
+            except BlockingIOError:
+                pass
+        return (time.thread_time() - t0) / steps * 1e6
+    finally:
+        hv.close()
+        plant_sock.close()
+        gcs.close()
+
+
+def switch_round_trip_us(n: int = 5000) -> float:
+    """Median wall us of a 120-byte / 60-byte exchange between two processes over loopback TCP."""
+    import socket
+
+    ls = socket.socket()
+    ls.bind(("127.0.0.1", 0))
+    ls.listen(1)
+    pid = os.fork()
+    if pid == 0:  # the echoing peer: no work, just the exchange
+        try:
+            c = socket.create_connection(ls.getsockname())
+            c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            for _ in range(n):
+                c.recv(256)
+                c.sendall(b"a" * 60)
+        finally:
+            os._exit(0)
+    s, _ = ls.accept()
+    s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        s.sendall(b"s" * 120)
+        s.recv(256)
+        times.append(time.perf_counter() - t0)
+    os.waitpid(pid, 0)
+    s.close()
+    ls.close()
+    return statistics.median(times) * 1e6
+
+
 def latency_run(vehicle: str, n: int, log_dir: Path) -> list[float]:
     s = start_sitl(vehicle, log_dir, speedup=1)
     lat_ms = []
@@ -137,6 +227,12 @@ def main(argv=None) -> int:
         cpu_txt = ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
         print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}   "
               f"CPU us/step (median): {cpu_txt}")
+    print("\nwhere a lockstep step goes (CPU us per step; median of --runs)")
+    rt = statistics.median(switch_round_trip_us() for _ in range(args.runs))
+    for vehicle in args.vehicles.split(","):
+        c = statistics.median(compute_per_step(vehicle) for _ in range(args.runs))
+        print(f"  {vehicle:7s} compute in one process {c:6.0f} us (= {STEP_S[vehicle] * 1e6 / c:5.1f}x with free "
+              f"switches); two-process round trip with no work {rt:5.0f} us")
     if args.commands <= 0:
         return 0
     print("\ncommand-to-ACK latency at 1x (wall ms)")
