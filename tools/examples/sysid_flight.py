@@ -11,6 +11,8 @@ For each channel: set the ``SID_*`` parameters (PARAM_SET), switch to
 SYSTEMID (helicopter 25, wing 9: pymavlink's plane mode map does not list 9,
 so the mode is set by number), wait for the vehicle's ``SYSID done``
 STATUSTEXT, switch back to the hold mode (LOITER 5 / FBWB 6) and rest.
+``--open 1`` flies the signal open loop (``SID_OPEN``, docs/sysid.md): keep
+the amplitude small, the vehicle is not stabilised on those channels.
 Any other mode change (from a ground station, or a failsafe) stops the
 excitation; the script then stops too. Identify afterwards from the
 autopilot's flight log with ``mavpilot sysid`` or tools/sysid_pipeline.py.
@@ -77,6 +79,11 @@ def main(argv=None) -> int:
     p.add_argument("--f1", type=float, default=2.0)
     p.add_argument("--sweep-s", type=float, default=60.0)
     p.add_argument("--lead-s", type=float, default=5.0)
+    p.add_argument("--open", type=int, default=0, choices=(0, 1),
+                   help="SID_OPEN: 1 flies the signal open loop after the lead-in (trim + signal)")
+    p.add_argument("--open-mask", type=int, default=0,
+                   help="SID_OPEN_MSK: further channels held at trim (bitmask; wing both elevons: 3)")
+    p.add_argument("--open-deg", type=float, default=20.0, help="SID_OPEN_DEG: open-loop roll/pitch bound")
     p.add_argument("--rest-s", type=float, default=5.0, help="wall seconds in the hold mode between channels")
     p.add_argument("--timeout", type=float, default=600.0, help="wall seconds per channel")
     args = p.parse_args(argv)
@@ -84,7 +91,8 @@ def main(argv=None) -> int:
     if len(amps) != len(args.channels):
         p.error("--amp takes one value or one per channel")
     sid = {"SID_TYPE": args.type, "SID_F0_HZ": args.f0, "SID_F1_HZ": args.f1, "SID_T_S": args.sweep_s,
-           "SID_LEAD_S": args.lead_s}
+           "SID_LEAD_S": args.lead_s, "SID_OPEN": args.open, "SID_OPEN_MSK": args.open_mask,
+           "SID_OPEN_DEG": args.open_deg}
     m = mavutil.mavlink_connection(args.connect, source_system=255)
     m.wait_heartbeat(timeout=30)
     sysid, hold = MODES[args.vehicle]

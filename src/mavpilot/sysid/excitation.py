@@ -208,6 +208,9 @@ def param_defs() -> list[ParamDef]:
         ParamDef("SID_DBL_S", 1.0, 0.05, 20.0, "s", "doublet pulse width"),
         ParamDef("SID_TAIL_S", 8.0, 0.0, 60.0, "s", "zero tail after a doublet"),
         ParamDef("SID_HOLD_S", 0.0, 0.0, 1.0, "s", "zero-order-hold period of the signal (0 off)"),
+        ParamDef("SID_OPEN", 0, 0, 1, "", "1: open loop after the lead-in (trim + signal, not law + signal)"),
+        ParamDef("SID_OPEN_MSK", 0, 0, 65535, "", "bitmask of further channels held at trim when SID_OPEN"),
+        ParamDef("SID_OPEN_DEG", 20.0, 1.0, 60.0, "deg", "open loop stops when |roll| or |pitch| exceeds this"),
     ]
 
 
