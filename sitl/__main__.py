@@ -7,7 +7,7 @@ one clock: a JSON list of members (``index``, ``vehicle``, ``home``) plus
 ``port_base``; member i is sysid i + 1 on port ``port_base + i`` with seed
 ``--seed + i``. ``--serial DEVICE:BAUD`` / ``--pty LINK`` serve one
 vehicle's simulator link on a serial device instead (see
-:class:`sitl.plant_server.SerialPort`; SIGUSR1/SIGUSR2 simulate a USB
+:class:`sitl.serial_port.SerialPort`; SIGUSR1/SIGUSR2 simulate a USB
 unplug/replug). The battery state goes to the autopilot as BATTERY_STATUS
 at 1 Hz of simulation time. Exit codes: 0 on SIGTERM/SIGINT or end of ``--duration``;
 3 when an autopilot closes its link; 2 for bad arguments.
@@ -24,7 +24,8 @@ import sys
 from mavpilot.models import VehicleFileError, load_vehicle
 from mavpilot.navigation.geodesy import GeoOrigin
 from mavpilot.process import parse_home
-from sitl.plant_server import SIM_PORT_BASE, AutopilotGone, PlantServer, SerialPort
+from sitl.plant_server import SIM_PORT_BASE, AutopilotGone, PlantServer
+from sitl.serial_port import SerialPort
 from sitl.sensors import GpsGlitch, SensorConfig
 from sitl.world import World
 

@@ -127,7 +127,7 @@ def test_serial_pty_plant_resends_a_lost_frame_and_ignores_a_stale_answer(tmp_pa
 
     from pymavlink.dialects.v20 import ardupilotmega as m
 
-    from sitl.plant_server import SerialPort
+    from sitl.serial_port import SerialPort
 
     link = str(tmp_path / "board")
     srv = PlantServer(World(load_vehicle("heli"), seed=1), 50.0, 0, speedup=0, duration_s=0.19,
