@@ -103,4 +103,4 @@ def test_lagging_team_forms_up_from_the_launch_line_keeping_min_separation():
     assert min_sep >= 4.0
     # the core's own whole-flight record (every vehicle, from the first report) agrees with the truth here
     assert core.metrics.summary()["flight_min_separation_m"] == pytest.approx(min_sep, abs=0.3)
-    assert not core._forming and {e["sysid"] for e in core.metrics.events if e["event"] == "formed"} == set(FOLLOWERS)
+    assert not core.formup.forming and {e["sysid"] for e in core.metrics.events if e["event"] == "formed"} == set(FOLLOWERS)

@@ -33,15 +33,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavpilot.formation.core import FollowerCommand, FormationCore
-from mavpilot.formation.link import MavRouter
-from mavpilot.formation.shapes import FormationError, default_params
+from mavpilot.formation.link import MavRouter, VehicleLink
+from mavpilot.formation.shapes import default_params
 from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned, ned_to_lla
 from mavpilot.params import ParamStore
 
@@ -55,58 +53,6 @@ _SEQ_PX4 = ("arm", "takeoff", "climb", "mode", "formation")
 _MAX_FALLBACKS = 5
 _STARTING = ("wait", "mode", "arm", "takeoff", "climb")
 _AIRBORNE = (_M.MAV_LANDED_STATE_TAKEOFF, _M.MAV_LANDED_STATE_IN_AIR)
-
-
-@dataclass
-class VehicleLink:
-    """What the controller knows of one vehicle's identity and state."""
-
-    sysid: int
-    mav_type: int = -1
-    autopilot: int = -1
-    custom_mode: int = -1
-    armed: bool = False
-    landed_state: int = _M.MAV_LANDED_STATE_UNDEFINED
-    time_boot_ms: int = 0
-    rel_alt_m: float = math.nan
-    home_alt_m: float = math.nan  # MSL altitude of its home (GLOBAL_POSITION_INT alt - relative_alt)
-    phase: str = "wait"
-    tries: int = 0
-    next_try_wall_s: float = 0.0
-    rates_requested: bool = False
-    has_attitude: bool = False
-    phase_since_s: float = math.nan  # fleet time the current start-up phase began
-    fallbacks: int = 0  # start-up steps undone (disarmed, left guided, never left the ground)
-    acks: dict = field(default_factory=dict)  # command -> MAV_RESULT, for the current phase
-    was_armed: bool = False
-
-    @property
-    def px4(self) -> bool:
-        return self.autopilot == _M.MAV_AUTOPILOT_PX4
-
-    def guided_request(self) -> tuple[float, float, float]:
-        """DO_SET_MODE params 1-3 for this autopilot's guided mode."""
-        if self.px4:
-            base, main, sub = mavutil.px4_map["OFFBOARD"]
-            return float(base), float(main), float(sub)
-        mapping = mavutil.mode_mapping_byname(self.mav_type) or {}
-        if "GUIDED" not in mapping:
-            raise FormationError(f"vehicle {self.sysid}: no GUIDED mode for MAV_TYPE {self.mav_type}")
-        return float(_M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mapping["GUIDED"]), 0.0
-
-    @property
-    def guided(self) -> bool:
-        if self.custom_mode < 0:
-            return False
-        if self.px4:
-            return ((self.custom_mode >> 16) & 0xFF) == mavutil.px4_map["OFFBOARD"][1]
-        return self.custom_mode == int(self.guided_request()[1])
-
-    @property
-    def on_ground(self) -> bool:
-        if self.landed_state != _M.MAV_LANDED_STATE_UNDEFINED:
-            return self.landed_state == _M.MAV_LANDED_STATE_ON_GROUND
-        return not (self.rel_alt_m > 1.0)
 
 
 class FormationController:
@@ -356,7 +302,7 @@ class FormationController:
                 self.core.metrics.add_event(self.now_s, v.sysid, "released", "landing")
             elif wall >= v.next_try_wall_s:
                 v.next_try_wall_s = wall + _RETRY_WALL_S
-                self._command(v.sysid, _M.MAV_CMD_DO_SET_MODE, *self._land_request(v))
+                self._command(v.sysid, _M.MAV_CMD_DO_SET_MODE, *v.land_request())
             return
         k = seq.index(v.phase)
         # A step already done can come undone (auto-disarm on the ground, a mode change): redo it.
@@ -398,16 +344,6 @@ class FormationController:
         elif v.phase == "takeoff":
             self._command(v.sysid, _M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
                           self.core.takeoff_alt_m(v.sysid))
-
-    @staticmethod
-    def _land_request(v: VehicleLink) -> tuple[float, float, float]:
-        """DO_SET_MODE params 1-3 for this autopilot's LAND mode."""
-        if v.px4:
-            return tuple(float(x) for x in mavutil.px4_map["LAND"])
-        mapping = mavutil.mode_mapping_byname(v.mav_type) or {}
-        if "LAND" not in mapping:
-            raise FormationError(f"vehicle {v.sysid}: no LAND mode for MAV_TYPE {v.mav_type}")
-        return float(_M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mapping["LAND"]), 0.0
 
     def _command(self, sysid: int, command: int, *params: float) -> None:
         p = [float(x) for x in params] + [0.0] * (7 - len(params))

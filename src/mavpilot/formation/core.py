@@ -30,12 +30,12 @@ Follower silent for more than FORM_FOL_TMO_S: dropped (event ``link_lost``),
 its slot kept empty (or, with FORM_CLOSE_UP = 1, the others move up);
 it stays a fixed obstacle at its last position for 10 timeouts.
 
-Followers the tool takes off form up by height layers (:mod:`.formup`):
+Followers the tool takes off form up by height layers (:class:`.formup.FormUp`):
 :meth:`FormationCore.takeoff_alt_m` plans them, :attr:`FormationCore.starting`
 (set by the caller: followers still in start-up) makes the others wait.
-Minimum separation is recorded twice: among the leader and engaged followers
-(the formation, reset with the flight metrics) and among *every* vehicle
-heard, on the ground, climbing, lost or landing (the whole flight, never reset).
+Minimum separation is recorded twice (:class:`.metrics.FormationMetrics`):
+among the leader and engaged followers (reset with the flight metrics) and
+among *every* vehicle heard (the whole flight, never reset).
 """
 
 from __future__ import annotations
@@ -46,19 +46,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from mavpilot.formation.formup import formup_goal, plan_layers
+from mavpilot.formation.formup import FormUp
 from mavpilot.formation.metrics import FormationMetrics
-from mavpilot.formation.separation import plan_separated
+from mavpilot.formation.separation import obstacle_segments, plan_separated
 from mavpilot.formation.shapes import (FormationError, check_frame, check_offsets, default_params,
                                        ned_to_frame, offsets_to_ned, shape_offsets)
-from mavpilot.formation.tracks import FleetClock, Track, check_vec3
+from mavpilot.formation.tracks import FleetClock, FormationHeading, Track, check_vec3
 from mavpilot.params import ParamStore
 
-_LOST_OBSTACLE_TIMEOUTS = 10.0
-
-
-def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+_LOST_OBSTACLE_TIMEOUTS = 10.0  # a lost follower stays an obstacle for this many FORM_FOL_TMO_S
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,12 +115,9 @@ class FormationCore:
         self._goal = np.zeros((len(followers), 3))  # commanded slot offsets
         self._rate = np.zeros((len(followers), 3))  # d(offset)/dt, m/s, in self.frame
         self._assigned = False
-        self._fyaw = math.nan  # formation heading (rad) at fleet time _fyaw_t_s
-        self._fyaw_t_s = math.nan
-        self._fyaw_rate = 0.0  # rad/s, held until the next step
+        self.heading = FormationHeading()
         self.starting: set[int] = set()  # followers still in start-up (caller's state machine)
-        self.layers: dict[int, int] = {}  # form-up layer of every follower taken off by the tool
-        self._forming: set[int] = set()  # of those, not yet formed
+        self.formup = FormUp()
         self.set_formation(shape=shape, offsets=offsets, frame=frame)
         self.p.subscribe(self._on_param, "FORM_")
 
@@ -175,6 +168,11 @@ class FormationCore:
         tr.truth_t_s = self.clock.latest_s(sysid) if t_fleet_s is None else float(t_fleet_s)
 
     # -- form-up (see :mod:`.formup`) ------------------------------------------------
+    @property
+    def layers(self) -> dict[int, int]:
+        """Form-up layer of every follower taken off by the tool."""
+        return self.formup.layers
+
     def ready_for_takeoff(self) -> bool:
         """Layers can be planned (the leader is known), or form-up by layers is off."""
         return self.p["FORM_LAYER_M"] <= 0 or (self.tracks[self.leader].known and math.isfinite(self.clock.now_s))
@@ -186,25 +184,20 @@ class FormationCore:
         as they stand, launch points where the followers are); a follower
         first heard later gets a layer of its own. It then forms up by layer.
         """
-        layer_m = self.p["FORM_LAYER_M"]
+        layer_m, fu = self.p["FORM_LAYER_M"], self.formup
         if sysid not in self.followers:
             raise FormationError(f"{sysid} is not a follower of this formation")
-        if layer_m > 0 and sysid not in self.layers and self.ready_for_takeoff():
-            if not self.layers:
+        if layer_m > 0 and sysid not in fu.layers and self.ready_for_takeoff():
+            if not fu.layers:
                 known = [s for s in self.followers if self.tracks[s].known]
                 slots, _, _ = self._slots(self.clock.now_s)
                 clear_m = self.p["FORM_MIN_SEP_M"] + self.p["FORM_SEP_BUF_M"] + self.p["FORM_CAPTURE_M"]
-                plan = plan_layers([self.tracks[s].pos_ned_m for s in known],
-                                   [slots[self.followers.index(s)] for s in known],
-                                   self.tracks[self.leader].pos_ned_m, clear_m)
-                self.layers.update({s: int(k) for s, k in zip(known, plan)})
-                self._forming.update(known)
-                self.metrics.add_event(self.clock.now_s, self.leader, "formup_layers",
-                                       ", ".join(f"{s}:{k}" for s, k in self.layers.items()))
-            if sysid not in self.layers:
-                self.layers[sysid] = max(self.layers.values(), default=-1) + 1
-                self._forming.add(sysid)
-        return self.p["FORM_TKOFF_ALT"] + self.layers.get(sysid, 0) * layer_m
+                text = fu.plan(known, [self.tracks[s].pos_ned_m for s in known],
+                               [slots[self.followers.index(s)] for s in known],
+                               self.tracks[self.leader].pos_ned_m, clear_m)
+                self.metrics.add_event(self.clock.now_s, self.leader, "formup_layers", text)
+            fu.add(sysid)
+        return self.p["FORM_TKOFF_ALT"] + fu.layers.get(sysid, 0) * layer_m
 
     def engage(self, sysid: int, on: bool = True) -> None:
         """Mark a follower ready for formation targets (airborne, in its guided mode)."""
@@ -223,7 +216,7 @@ class FormationCore:
                 # NED -> heading: the NED offsets are heading offsets for a formation heading of
                 # north, so restart the heading there; it then turns toward the leader's at the
                 # rate of formation_yaw (a rigid turn, not slots cut across the formation).
-                self._fyaw, self._fyaw_t_s, self._fyaw_rate = 0.0, self.clock.now_s, 0.0
+                self.heading.restart(0.0, self.clock.now_s)
             else:
                 # Heading -> NED: re-express the current offsets so nothing jumps.
                 yaw = self.formation_yaw()
@@ -273,8 +266,10 @@ class FormationCore:
         self._check_links(now)
         self._advance_heading(now)
         self._advance_offsets(dt)
-        self._record_separation(now)
-        self._record_fleet_separation(now)
+        self.metrics.record_formation_separation(now, self.tracks, [
+            s for s, tr in self.tracks.items() if tr.known and s not in self.lost
+            and (s == self.leader or s in self.engaged)])
+        self.metrics.record_fleet_separation(now, self.tracks, self.p["FORM_FOL_TMO_S"])
         live = [s for s in self.followers if s in self.engaged and s not in self.lost and self.tracks[s].known]
         if not live:
             return []
@@ -288,25 +283,21 @@ class FormationCore:
         pos = np.array([self.tracks[s].position_at(now) for s in live])
         goal, vel_ff = slot_pos[idx].copy(), slot_vel[idx].copy()
         capture_m = self.p["FORM_CAPTURE_M"]
-        wait = bool(self.starting - set(self.lost))
-        for n, s in enumerate(live):
-            if s in self._forming:
-                goal[n], moving = formup_goal(pos[n], goal[n], self.layers[s], self.p["FORM_LAYER_M"], wait,
-                                              capture_m)
-                vel_ff[n] *= moving
-                if np.linalg.norm(slot_pos[idx[n]] - pos[n]) <= capture_m:
-                    self._forming.discard(s)
-                    self.metrics.add_event(now, s, "formed", f"from layer {self.layers[s]}")
+        for s in self.formup.goals(live, pos, slot_pos[idx], goal, vel_ff, self.starting - set(self.lost),
+                                   self.p["FORM_LAYER_M"], capture_m):
+            self.metrics.add_event(now, s, "formed", f"from layer {self.layers[s]}")
         move = (vel_ff + self.p["FORM_KP"] * (goal - pos)) * horizon
         norm = np.linalg.norm(move, axis=1, keepdims=True)
         cap = self.p["FORM_SPD_MAX"] * horizon
         move *= np.minimum(1.0, cap / np.maximum(norm, 1e-9))
         sep_m = self.p["FORM_MIN_SEP_M"] + self.p["FORM_SEP_BUF_M"]
-        end, limited = plan_separated(pos, pos + move, sep_m, self._obstacles(now, live), evade_m=min(cap, sep_m))
+        obstacles = obstacle_segments(self.tracks, live, self.lost, now, horizon,
+                                      _LOST_OBSTACLE_TIMEOUTS * self.p["FORM_FOL_TMO_S"])
+        end, limited = plan_separated(pos, pos + move, sep_m, obstacles, evade_m=min(cap, sep_m))
         out = []
         step_s = 1.0 / self.p["FORM_RATE_HZ"]
         for n, (s, i) in enumerate(zip(live, idx)):
-            if s not in self._forming and not limited[n] and np.linalg.norm(slot_pos[i] - pos[n]) <= capture_m:
+            if s not in self.formup.forming and not limited[n] and np.linalg.norm(slot_pos[i] - pos[n]) <= capture_m:
                 # Aim FORM_LEAD_S ahead along the slot's motion: the vehicle's own loops lag a moving target.
                 lead_pos = slot_pos[i] + slot_vel[i] * self.p["FORM_LEAD_S"]
                 out.append(FollowerCommand(s, now, lead_pos, slot_vel[i], yaw, "track"))
@@ -339,44 +330,19 @@ class FormationCore:
         v_l = ldr.truth_vel_ned_m_s if truth and ldr.truth_vel_ned_m_s is not None else ldr.vel_ned_m_s
         vel = np.broadcast_to(v_l, off_ned.shape) + offsets_to_ned(self._rate, self.frame, yaw)
         if self.frame == "heading":
-            r = self._fyaw_rate if math.isfinite(self._fyaw) else ldr.yaw_rate_rad_s
+            r = self.heading.rate(ldr)
             vel = vel + np.column_stack([-r * off_ned[:, 1], r * off_ned[:, 0], np.zeros(len(off_ned))])
         norm = np.linalg.norm(vel, axis=1, keepdims=True)
         vel = vel * np.minimum(1.0, self.p["FORM_SPD_MAX"] / np.maximum(norm, 1e-9))
         return p_l + off_ned, vel, yaw
 
-    def _leader_yaw(self, t_s: float) -> float:
-        ldr = self.tracks[self.leader]
-        if not math.isfinite(ldr.yaw_rad):
-            return 0.0
-        return ldr.yaw_at(t_s) if math.isfinite(t_s) else ldr.yaw_rad
-
     def formation_yaw(self, t_s: float | None = None) -> float:
-        """Formation heading (rad from north) at fleet time ``t_s``: the frame of heading offsets.
-
-        It follows the leader's heading with its yaw rate fed forward, closing
-        the rest with time constant FORM_YAW_TC_S, at no more than
-        FORM_YAW_RATE_DS and no faster than keeps the outermost slot within
-        FORM_SPD_MAX (leader speed + rate x reach), so a leader that snaps
-        round (a CIRCLE entry, a waypoint corner) turns the formation at a
-        pace the followers can fly. A leader turning faster than that (a tight
-        circle in the heading frame) is followed in heading with a lag.
-        """
-        t = self.clock.now_s if t_s is None else t_s
-        if math.isnan(self._fyaw):
-            return self._leader_yaw(t)
-        dt = min(max(t - self._fyaw_t_s, 0.0), 1.0) if math.isfinite(t - self._fyaw_t_s) else 0.0
-        return _wrap_pi(self._fyaw + self._fyaw_rate * dt)
+        """Formation heading (rad from north) at fleet time ``t_s`` (default now): the frame of
+        heading offsets (see :class:`.tracks.FormationHeading`)."""
+        return self.heading.at(self.clock.now_s if t_s is None else t_s, self.tracks[self.leader])
 
     def _advance_heading(self, now: float) -> None:
         ldr = self.tracks[self.leader]
-        if math.isnan(self._fyaw):
-            self._fyaw, self._fyaw_t_s = self._leader_yaw(now), now
-            self._fyaw_rate = ldr.yaw_rate_rad_s if math.isfinite(ldr.yaw_rad) else 0.0
-            return
-        self._fyaw, self._fyaw_t_s = self.formation_yaw(now), now
-        err = _wrap_pi(self._leader_yaw(now) - self._fyaw)
-        ff = ldr.yaw_rate_rad_s if math.isfinite(ldr.yaw_rad) else 0.0
         lim = math.radians(self.p["FORM_YAW_RATE_DS"])
         reach_m = float(np.max(np.linalg.norm(np.vstack([self._cur, self._goal])[:, :2], axis=1)))
         if self.frame == "heading" and reach_m > 1e-6:
@@ -384,7 +350,7 @@ class FormationCore:
             # outermost within FORM_SPD_MAX, or the followers could not fly their slots.
             spare_m_s = self.p["FORM_SPD_MAX"] - float(np.hypot(*ldr.vel_ned_m_s[:2]))
             lim = min(lim, max(spare_m_s, 0.0) / reach_m)
-        self._fyaw_rate = min(max(ff + err / self.p["FORM_YAW_TC_S"], -lim), lim)
+        self.heading.advance(now, ldr, self.p["FORM_YAW_TC_S"], lim)
 
     def _advance_offsets(self, dt: float) -> None:
         err = self._goal - self._cur
@@ -410,21 +376,6 @@ class FormationCore:
             self._holds[sysid] = self.tracks[sysid].position_at(now)
         return FollowerCommand(sysid, now, self._holds[sysid].copy(), np.zeros(3), self.tracks[sysid].yaw_rad
                                if math.isfinite(self.tracks[sysid].yaw_rad) else 0.0, "hold")
-
-    def _obstacles(self, now: float, live) -> np.ndarray:
-        horizon = self.p["FORM_SEP_HORZ_S"]
-        obs = []
-        for s, tr in self.tracks.items():
-            if s in live or not tr.known:
-                continue
-            if s in self.lost:
-                if now - self.lost[s] > _LOST_OBSTACLE_TIMEOUTS * self.p["FORM_FOL_TMO_S"]:
-                    continue
-                obs.append((tr.pos_ned_m, tr.pos_ned_m))
-            else:
-                p = tr.position_at(now)
-                obs.append((p, p + tr.vel_ned_m_s * horizon))
-        return np.array(obs).reshape(-1, 2, 3)
 
     def _check_links(self, now: float) -> None:
         age = self.clock.age_s(self.leader)
@@ -453,23 +404,3 @@ class FormationCore:
         slots, _, _ = self._slots(t_s, truth)
         err = np.linalg.norm(tr.position_at(t_s, truth) - slots[self.followers.index(sysid)])
         self.metrics.add_error(sysid, err, "truth" if truth else "reported")
-
-    def _record_separation(self, now: float) -> None:
-        ids = [s for s, tr in self.tracks.items() if tr.known and s not in self.lost
-               and (s == self.leader or s in self.engaged)]
-        if len(ids) < 2:
-            return
-        truth = all(self.tracks[s].truth_pos_ned_m is not None for s in ids)
-        pos = np.array([self.tracks[s].position_at(now, truth) for s in ids])
-        self.metrics.add_separation(now, ids, pos, "truth" if truth else "reported")
-
-    def _record_fleet_separation(self, now: float) -> None:
-        # Every vehicle, whatever its state: truth when any has it (fresh within FORM_FOL_TMO_S),
-        # else fresh reports. A vehicle that stops sending drops out rather than freezing.
-        tmo = self.p["FORM_FOL_TMO_S"]
-        trs = [(s, tr) for s, tr in self.tracks.items() if tr.known]
-        truth = [(s, tr) for s, tr in trs if tr.truth_pos_ned_m is not None and now - tr.truth_t_s <= tmo]
-        use = truth if truth else [(s, tr) for s, tr in trs if now - tr.t_s <= tmo]
-        if len(use) >= 2:
-            pos = np.array([tr.position_at(now, bool(truth)) for _, tr in use])
-            self.metrics.add_separation(now, [s for s, _ in use], pos, "truth" if truth else "reported", fleet=True)

@@ -108,6 +108,63 @@ def formup_goal(pos_ned_m: np.ndarray, slot_ned_m: np.ndarray, layer: int, layer
     return np.asarray(slot_ned_m, float).copy(), True
 
 
+class FormUp:
+    """Form-up state of one formation: each follower's layer, who is still forming.
+
+    :class:`.core.FormationCore` owns one; it plans the layers at the first
+    take-off height asked for (:meth:`plan`) and applies :meth:`goals` to the
+    engaged followers each step.
+
+    Attributes
+    ----------
+    layers : dict of int to int
+        Form-up layer of every follower taken off by the tool.
+    forming : set of int
+        Of those, the ones not yet formed (within FORM_CAPTURE_M of their slot once).
+    """
+
+    __slots__ = ("layers", "forming")
+
+    def __init__(self) -> None:
+        self.layers: dict[int, int] = {}
+        self.forming: set[int] = set()
+
+    def plan(self, sysids, launch_ned_m, slot_ned_m, leader_ned_m, clear_m: float) -> str:
+        """Layers of ``sysids`` (see :func:`plan_layers`), all forming from now; returns the event text."""
+        self.layers.update({s: int(k) for s, k in zip(sysids, plan_layers(launch_ned_m, slot_ned_m,
+                                                                           leader_ned_m, clear_m))})
+        self.forming.update(sysids)
+        return ", ".join(f"{s}:{k}" for s, k in self.layers.items())
+
+    def add(self, sysid: int) -> None:
+        """A follower first heard after the plan: a layer of its own, above all others."""
+        if sysid not in self.layers:
+            self.layers[sysid] = max(self.layers.values(), default=-1) + 1
+            self.forming.add(sysid)
+
+    def goals(self, live, pos_ned_m: np.ndarray, slot_ned_m: np.ndarray, goal_ned_m: np.ndarray,
+              vel_ff_ned_m_s: np.ndarray, starting, layer_m: float, capture_m: float) -> list[int]:
+        """Replace, in place, the goal and velocity feed-forward of the forming followers in ``live``.
+
+        Rows of the (k, 3) arrays follow ``live``: reported position, slot,
+        goal (the slot on entry) and feed-forward (NED, m and m/s);
+        ``starting``: live followers still in start-up (while any is, the
+        others hold their launch column). Returns the followers formed in
+        this step (no longer forming).
+        """
+        wait = bool(starting)
+        formed = []
+        for n, s in enumerate(live):
+            if s in self.forming:
+                goal_ned_m[n], moving = formup_goal(pos_ned_m[n], goal_ned_m[n], self.layers[s], layer_m,
+                                                    wait, capture_m)
+                vel_ff_ned_m_s[n] *= moving
+                if np.linalg.norm(slot_ned_m[n] - pos_ned_m[n]) <= capture_m:
+                    self.forming.discard(s)
+                    formed.append(s)
+        return formed
+
+
 def max_leader_speed_m_s(offsets_m, radius_m: float, follower_speed_m_s: float) -> float:
     """Fastest leader speed (m/s) on a circle of ``radius_m`` that keeps every heading-frame slot
     at or below ``follower_speed_m_s``.

@@ -15,15 +15,21 @@ shared mavutil peer, broadcasts still reach it: say so in tests). A cut
 vehicle's SIM_STATE (simulator truth, not radio traffic) is kept aside in
 :attr:`MavRouter.cut_truth` for the whole-flight separation record only.
 All encoding and decoding is pymavlink's (ardupilotmega dialect, MAVLink 2).
+:class:`VehicleLink` is what the formation controller knows of one vehicle
+from its messages, with its autopilot's guided and LAND mode requests.
 """
 
 from __future__ import annotations
 
+import math
 import select
 import socket
+from dataclasses import dataclass, field
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from mavpilot.formation.shapes import FormationError
 
 GCS_SYSID = 255
 GCS_COMPID = mavlink2.MAV_COMP_ID_MISSIONPLANNER
@@ -182,3 +188,64 @@ class MavRouter:
     def close(self) -> None:
         for ln in self.links:
             ln.close()
+
+
+@dataclass
+class VehicleLink:
+    """What the controller knows of one vehicle's identity and state."""
+
+    sysid: int
+    mav_type: int = -1
+    autopilot: int = -1
+    custom_mode: int = -1
+    armed: bool = False
+    landed_state: int = mavlink2.MAV_LANDED_STATE_UNDEFINED
+    time_boot_ms: int = 0
+    rel_alt_m: float = math.nan
+    home_alt_m: float = math.nan  # MSL altitude of its home (GLOBAL_POSITION_INT alt - relative_alt)
+    phase: str = "wait"
+    tries: int = 0
+    next_try_wall_s: float = 0.0
+    rates_requested: bool = False
+    has_attitude: bool = False
+    phase_since_s: float = math.nan  # fleet time the current start-up phase began
+    fallbacks: int = 0  # start-up steps undone (disarmed, left guided, never left the ground)
+    acks: dict = field(default_factory=dict)  # command -> MAV_RESULT, for the current phase
+    was_armed: bool = False
+
+    @property
+    def px4(self) -> bool:
+        return self.autopilot == mavlink2.MAV_AUTOPILOT_PX4
+
+    def guided_request(self) -> tuple[float, float, float]:
+        """DO_SET_MODE params 1-3 for this autopilot's guided mode."""
+        if self.px4:
+            base, main, sub = mavutil.px4_map["OFFBOARD"]
+            return float(base), float(main), float(sub)
+        mapping = mavutil.mode_mapping_byname(self.mav_type) or {}
+        if "GUIDED" not in mapping:
+            raise FormationError(f"vehicle {self.sysid}: no GUIDED mode for MAV_TYPE {self.mav_type}")
+        return float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mapping["GUIDED"]), 0.0
+
+    @property
+    def guided(self) -> bool:
+        if self.custom_mode < 0:
+            return False
+        if self.px4:
+            return ((self.custom_mode >> 16) & 0xFF) == mavutil.px4_map["OFFBOARD"][1]
+        return self.custom_mode == int(self.guided_request()[1])
+
+    @property
+    def on_ground(self) -> bool:
+        if self.landed_state != mavlink2.MAV_LANDED_STATE_UNDEFINED:
+            return self.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
+        return not (self.rel_alt_m > 1.0)
+
+    def land_request(self) -> tuple[float, float, float]:
+        """DO_SET_MODE params 1-3 for this autopilot's LAND mode."""
+        if self.px4:
+            return tuple(float(x) for x in mavutil.px4_map["LAND"])
+        mapping = mavutil.mode_mapping_byname(self.mav_type) or {}
+        if "LAND" not in mapping:
+            raise FormationError(f"vehicle {self.sysid}: no LAND mode for MAV_TYPE {self.mav_type}")
+        return float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mapping["LAND"]), 0.0

@@ -71,6 +71,30 @@ class FormationMetrics:
             self.min_sep_t_s = float(t_s)
             self.min_sep_source = source
 
+    def record_formation_separation(self, t_s: float, tracks: dict, ids) -> None:
+        """Closest pair of the formation ``ids`` (leader and engaged, live followers) at fleet time ``t_s``.
+
+        ``tracks`` maps sysid to :class:`.tracks.Track`; truth when every one has it, else reports.
+        """
+        if len(ids) < 2:
+            return
+        truth = all(tracks[s].truth_pos_ned_m is not None for s in ids)
+        pos = np.array([tracks[s].position_at(t_s, truth) for s in ids])
+        self.add_separation(t_s, ids, pos, "truth" if truth else "reported")
+
+    def record_fleet_separation(self, t_s: float, tracks: dict, timeout_s: float) -> None:
+        """Closest pair of every vehicle heard, whatever its state, at fleet time ``t_s`` (:attr:`fleet`).
+
+        Truth when any vehicle has it (fresh within ``timeout_s``, s), else
+        fresh reports: a vehicle that stops sending drops out rather than freezing.
+        """
+        trs = [(s, tr) for s, tr in tracks.items() if tr.known]
+        truth = [(s, tr) for s, tr in trs if tr.truth_pos_ned_m is not None and t_s - tr.truth_t_s <= timeout_s]
+        use = truth if truth else [(s, tr) for s, tr in trs if t_s - tr.t_s <= timeout_s]
+        if len(use) >= 2:
+            pos = np.array([tr.position_at(t_s, bool(truth)) for _, tr in use])
+            self.add_separation(t_s, [s for s, _ in use], pos, "truth" if truth else "reported", fleet=True)
+
     def add_event(self, t_s: float, sysid: int, kind: str, detail: str = "") -> None:
         self.events.append({"t_s": round(float(t_s), 3), "sysid": int(sysid), "event": kind, "detail": detail})
 

@@ -92,6 +92,28 @@ def _candidates(p: np.ndarray, goal: np.ndarray, escape: np.ndarray | None, ring
     return np.array(out), np.array(side)
 
 
+def obstacle_segments(tracks: dict, skip, lost: dict, t_s: float, horizon_s: float,
+                      lost_keep_s: float) -> np.ndarray:
+    """Obstacles (m, 2, 3) for :func:`plan_separated` from the vehicles' tracks at fleet time ``t_s``.
+
+    Every known track (``tracks``: sysid -> :class:`.tracks.Track`) not in
+    ``skip`` moves as reported over ``horizon_s`` (s); one in ``lost``
+    (sysid -> fleet time of loss, s) stays fixed at its last report for
+    ``lost_keep_s`` after the loss and is then forgotten.
+    """
+    obs = []
+    for s, tr in tracks.items():
+        if s in skip or not tr.known:
+            continue
+        if s in lost:
+            if t_s - lost[s] <= lost_keep_s:
+                obs.append((tr.pos_ned_m, tr.pos_ned_m))
+        else:
+            p = tr.position_at(t_s)
+            obs.append((p, p + tr.vel_ned_m_s * horizon_s))
+    return np.array(obs).reshape(-1, 2, 3)
+
+
 def plan_separated(pos_m, goal_m, min_sep_m: float, obstacles_m=None, evade_m: float = 0.0):
     """Adjust planned end points so that no two motions come closer than ``min_sep_m``.
 

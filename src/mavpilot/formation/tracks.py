@@ -10,7 +10,8 @@ clock aligns each vehicle's clock to the others when it is first heard
 so it advances at simulation speed, whatever the speed-up, as long as any
 vehicle talks. A vehicle's age is ``fleet_now - (its latest t + offset)``:
 a silent vehicle ages in the time of the others. A clock that jumps back
-(a reboot) is re-aligned.
+(a reboot) is re-aligned. :class:`FormationHeading` follows the leader's
+track's heading at a pace the followers can fly.
 """
 
 from __future__ import annotations
@@ -92,6 +93,65 @@ class Track:
         """Heading (rad) extrapolated with the reported yaw rate (at most 1 s ahead)."""
         dt = min(max(t_s - self.t_s, 0.0), _MAX_EXTRAP_S)
         return self.yaw_rad + self.yaw_rate_rad_s * dt
+
+
+def wrap_pi(a: float) -> float:
+    """Angle (rad) wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class FormationHeading:
+    """Formation heading (rad from north), the frame of heading offsets, following the leader's.
+
+    It follows the leader's heading with its yaw rate fed forward, closing
+    the rest with time constant ``tc_s`` (FORM_YAW_TC_S), at no more than the
+    caller's limit (FORM_YAW_RATE_DS, and no faster than keeps the outermost
+    slot within FORM_SPD_MAX: leader speed + rate x reach), so a leader that
+    snaps round (a CIRCLE entry, a waypoint corner) turns the formation at a
+    pace the followers can fly. A leader turning faster than that (a tight
+    circle in the heading frame) is followed in heading with a lag. Before the
+    first :meth:`advance` it is the leader's heading.
+    """
+
+    __slots__ = ("yaw_rad", "t_s", "rate_rad_s")
+
+    def __init__(self) -> None:
+        self.yaw_rad = math.nan  # at fleet time t_s
+        self.t_s = math.nan
+        self.rate_rad_s = 0.0  # held until the next advance
+
+    def restart(self, yaw_rad: float, t_s: float) -> None:
+        """Set the heading (rad) at fleet time ``t_s`` (s), not turning."""
+        self.yaw_rad, self.t_s, self.rate_rad_s = float(yaw_rad), float(t_s), 0.0
+
+    @staticmethod
+    def leader_yaw(leader: Track, t_s: float) -> float:
+        """The leader's heading (rad) at fleet time ``t_s``; north while it reported none."""
+        if not math.isfinite(leader.yaw_rad):
+            return 0.0
+        return leader.yaw_at(t_s) if math.isfinite(t_s) else leader.yaw_rad
+
+    def at(self, t_s: float, leader: Track) -> float:
+        """Formation heading (rad from north) at fleet time ``t_s``."""
+        if math.isnan(self.yaw_rad):
+            return self.leader_yaw(leader, t_s)
+        dt = min(max(t_s - self.t_s, 0.0), 1.0) if math.isfinite(t_s - self.t_s) else 0.0
+        return wrap_pi(self.yaw_rad + self.rate_rad_s * dt)
+
+    def rate(self, leader: Track) -> float:
+        """Formation yaw rate (rad/s): the held one, or the leader's before the first advance."""
+        return self.rate_rad_s if math.isfinite(self.yaw_rad) else leader.yaw_rate_rad_s
+
+    def advance(self, t_s: float, leader: Track, tc_s: float, rate_max_rad_s: float) -> None:
+        """Step to fleet time ``t_s`` (s) and choose the rate (rad/s) held until the next step."""
+        if math.isnan(self.yaw_rad):
+            self.yaw_rad, self.t_s = self.leader_yaw(leader, t_s), t_s
+            self.rate_rad_s = leader.yaw_rate_rad_s if math.isfinite(leader.yaw_rad) else 0.0
+            return
+        self.yaw_rad, self.t_s = self.at(t_s, leader), t_s
+        err = wrap_pi(self.leader_yaw(leader, t_s) - self.yaw_rad)
+        ff = leader.yaw_rate_rad_s if math.isfinite(leader.yaw_rad) else 0.0
+        self.rate_rad_s = min(max(ff + err / tc_s, -rate_max_rad_s), rate_max_rad_s)
 
 
 def check_vec3(name: str, value) -> np.ndarray:
