@@ -77,12 +77,27 @@ _ROWS = [
     ("HCAS_TRIM_TAU", "trim_tau", 0.0, 100.0, "s",
      "hover-trim attitude filter for attitude-only flight (addition; 0 = off, level)"),
     ("HCAS_TRIM_VMAX", "trim_vmax", 0.0, 5.0, "m/s", "trim is learnt below this ground speed"),
-    # Lift-off ramp (addition; see LiftOffRamp). Defaults for vehicle files without the keys.
-    ("HCAS_LIFT_RATE", "lift_rate", 0.0, 1.0, "1/s",
-     "take-off collective ramp rate until the vehicle climbs (addition; 0 = off)", 0.05),
-    ("HCAS_LIFT_MAX", "lift_max", 0.0, 0.5, "", "largest extra collective of the take-off ramp", 0.15),
-    ("HCAS_LIFT_ALT_M", "lift_alt_m", 0.1, 5.0, "m", "climb after which the take-off ramp is done", 0.5),
 ]
+
+
+def lift_rows(prefix: str) -> list:
+    """Parameter rows ``<prefix>_LIFT_*`` of a :class:`LiftOffRamp` (for ``hc.param_table``).
+
+    The toml keys are ``lift_rate``, ``lift_max``, ``lift_alt_m`` in the law's
+    ``[laws.<section>]``; the seventh element is the default for vehicle files
+    that predate the keys.
+    """
+    return [
+        (f"{prefix}_LIFT_RATE", "lift_rate", 0.0, 1.0, "1/s",
+         "take-off collective ramp rate until the vehicle climbs (addition; 0 = off)", 0.05),
+        (f"{prefix}_LIFT_MAX", "lift_max", 0.0, 0.5, "",
+         "largest extra collective of the take-off ramp", 0.15),
+        (f"{prefix}_LIFT_ALT_M", "lift_alt_m", 0.1, 5.0, "m",
+         "climb after which the take-off ramp is done", 0.5),
+    ]
+
+
+_ROWS += lift_rows("HCAS")  # lift-off ramp (addition; see LiftOffRamp)
 
 
 class LiftOffRamp:
@@ -100,7 +115,8 @@ class LiftOffRamp:
     released at the same rate once the vehicle climbs at half the command or
     more, and never used again after the altitude rose ``lift_m`` above where
     the ramp began (airborne: the seed's loop alone from then on). Rate 0
-    turns it off.
+    turns it off. The LQG law's attitude-only fall-back (the same collective
+    loop) uses it too (``HLQG_LIFT_*``).
     """
 
     __slots__ = ("rate_per_s", "max", "lift_m", "extra", "_start_d", "airborne")
@@ -108,6 +124,12 @@ class LiftOffRamp:
     def __init__(self) -> None:
         self.rate_per_s, self.max, self.lift_m = 0.0, 0.0, 0.5
         self.reset()
+
+    def configure(self, params, prefix: str) -> None:
+        """Take rate, limit and done-altitude from the ``<prefix>_LIFT_*`` parameters."""
+        self.rate_per_s = params[f"{prefix}_LIFT_RATE"]
+        self.max = params[f"{prefix}_LIFT_MAX"]
+        self.lift_m = params[f"{prefix}_LIFT_ALT_M"]
 
     def reset(self) -> None:
         """Grounded again (at arming): the next commanded climb may ramp."""
@@ -197,8 +219,7 @@ class CascadedLaw(Law):
         self.trim.tau_s, self.trim.v_max_m_s = p["HCAS_TRIM_TAU"], p["HCAS_TRIM_VMAX"]
         self.acc_ff_gain, self.acc_ff_tau = p["HCAS_ACC_FF"], p["HCAS_ACC_FF_TAU"]
         self.acc_ff_max = p["HCAS_ACC_FF_MAX"]
-        self.lift.rate_per_s, self.lift.max = p["HCAS_LIFT_RATE"], p["HCAS_LIFT_MAX"]
-        self.lift.lift_m = p["HCAS_LIFT_ALT_M"]
+        self.lift.configure(p, "HCAS")
         self._lo, self._hi = hc.safety_limits(p)
 
     # -- run -----------------------------------------------------------------

@@ -19,7 +19,13 @@ roll/pitch LQR with tracking on the residualised attitude model, the placed
 yaw law with gyro-state and disturbance observer (:class:`heli_common.YawLoop`),
 collective from the filtered baro climb rate with an altitude hold, and
 roll/pitch references from the AttitudeSetpoint plus the hover trim learnt
-with GPS (:class:`heli_common.TrimLearner`). A second LQR on the model
+with GPS (:class:`heli_common.TrimLearner`), and the cascaded law's
+once-per-arming take-off collective ramp (:class:`heli_cascaded.LiftOffRamp`,
+``HLQG_LIFT_*``): the fall-back's P-only collective is capped at
+``|HLQG_FB_KV_Z| * climb rate`` and, as in the cascaded law, a ~1 deg
+estimated-tilt cyclic on the skids outweighs it. The LQR path needs no ramp
+(its collective saturates at once on a commanded climb) but keeps the ramp's
+bookkeeping, so a take-off with GPS marks it done. A second LQR on the model
 without u, v (their strong coupling Lu, Lv, Mu, Mv left as a disturbance)
 was tried first and is not used: with the LQG weights it let the attitude
 drift 8 deg and the vehicle crash after a GPS loss. The hand-over is
@@ -36,6 +42,7 @@ import numpy as np
 
 from mavpilot.laws import heli_common as hc
 from mavpilot.laws.base import Law
+from mavpilot.laws.heli_cascaded import LiftOffRamp, lift_rows
 from mavpilot.topics import ActuatorControls
 
 _ROWS = [
@@ -73,6 +80,7 @@ _ROWS = [
     ("HLQG_FB_KV_Z", "fb_kv_z", -1.0, 0.0, "s/m", "fall-back collective per climb-rate error"),
     ("HLQG_TRIM_TAU", "trim_tau", 0.0, 100.0, "s", "hover-trim attitude filter (0 = off, level)"),
     ("HLQG_TRIM_VMAX", "trim_vmax", 0.0, 5.0, "m/s", "trim is learnt below this ground speed"),
+    *lift_rows("HLQG"),  # fall-back take-off ramp (addition; see LiftOffRamp)
 ]
 
 _MEAS = ("u", "v", "p", "q", "phi", "theta", "w", "r")
@@ -126,6 +134,7 @@ class LqgLaw(Law):
         self._A, self._B, self._si, self._ii = hc.model(vehicle)
         self.fb_yaw = hc.YawLoop()
         self.trim = hc.TrimLearner()
+        self.lift = LiftOffRamp()
         self._psi_ref = 0.0
         self._z_hold = 0.0
         self._att_only = False
@@ -166,6 +175,7 @@ class LqgLaw(Law):
                               p["HLQG_FB_YAW_OBS"], p["HLQG_FB_YAW_DOB"], self.dt_s)
         self.fb_kv_z = p["HLQG_FB_KV_Z"]
         self.trim.tau_s, self.trim.v_max_m_s = p["HLQG_TRIM_TAU"], p["HLQG_TRIM_VMAX"]
+        self.lift.configure(p, "HLQG")
         if old is not None:  # keep the flapping estimate across a redesign
             self.main.z = old.z.copy()
         o = self.outer
@@ -207,6 +217,7 @@ class LqgLaw(Law):
         e, w, v, pos = hc.read_state(state)
         if self._need_reset:  # armed again: also forget the learnt trim and yaw estimates
             self.trim.reset()
+            self.lift.reset()  # armed on the ground: the next climb may need the ramp
             self.fb_yaw.set_estimate(0.0, 0.0)
             self.reset(state)
         alt_ok = state.altitude_valid and mode.altitude
@@ -220,6 +231,7 @@ class LqgLaw(Law):
                                      use_xy, alt_ok)
             if alt_ok:
                 self.climb.update(pos[2], dt)
+                self.lift.update(pos[2], v[2], vref[2], dt)  # bookkeeping only: see the docstring
             self.climb.vel_d = v[2]
             self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
             ub, vb, wb = hc.ned_to_body(e, v)
@@ -256,7 +268,7 @@ class LqgLaw(Law):
             else:
                 vd_ref = min(max(self.outer.kp_z * (self._z_hold - pos[2]), -self.outer.v_z_max),
                              self.outer.v_z_max)
-            d_col = -self.fb_kv_z * (vd - vd_ref)
+            d_col = -self.fb_kv_z * (vd - vd_ref) + self.lift.update(pos[2], vd, vd_ref, dt)
         elif math.isfinite(attitude_sp.thrust):
             d_col = 2.0 * attitude_sp.thrust - 1.0  # 0.5 = hover trim
         phi_ref = attitude_sp.roll_rad + self.trim.trim[0]
