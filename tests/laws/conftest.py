@@ -89,3 +89,55 @@ class LinearHeliSim:
 def heli_sim():
     """Factory: ``heli_sim("cascaded")`` -> LinearHeliSim."""
     return LinearHeliSim
+
+
+def skid_lift_off_s(law_name, tilt_deg, mode=None, climb_after_s=2.0, duration_s=10.0, **params):
+    """Seconds from a commanded 0.8 m/s climb to lift-off on skids (None: never), and the last controls.
+
+    Ground contact as the SITL plant's: while the heave velocity after a
+    substep is not upward the vehicle is pinned (attitude, rates and velocity
+    zero) and only the rotor's flapping and the yaw gyro state persist. The
+    estimator reports a constant tilt ``tilt_deg`` (roll, pitch) that the
+    skids do not let the law correct, as a ~1 deg accel-bias tilt error does.
+    The climb is the trajectory setpoint (the climber's reference waiting
+    3 m up, NAV_LEASH_M) and, for attitude-only modes, the attitude
+    setpoint's climb rate. ``params`` are set on the law's parameters.
+    """
+    mode = mode or ControlMode(0, True, True, True, True, True)
+    vehicle = load_vehicle("heli")
+    store = ParamStore()
+    law = make_law(vehicle, law_name, store)
+    for name, value in params.items():
+        store.set(name, value)
+    A, B, states, _ = vehicle.state_space()
+    ix = {n: i for i, n in enumerate(states)}
+    keep = [ix[n] for n in ("a_s", "b_s", "r_fb")]
+    dt = 1.0 / law.base_rate_hz
+    Ad, Bd = discretize(A, B, dt / 4)
+    hold = TrajectorySetpoint(0, np.zeros(3), np.zeros(3), 0.0)
+    climb = TrajectorySetpoint(0, np.array([0.0, 0.0, -3.0]), np.array([0.0, 0.0, -0.8]), 0.0)
+    euler = np.radians([tilt_deg[0], tilt_deg[1], 0.0])
+    x = np.zeros(11)
+    u = np.zeros(4)
+    for k in range(int(round((climb_after_s + duration_s) / dt))):
+        t_us = int(round(k * dt * 1e6))
+        state = VehicleState(t_us, euler, np.zeros(3), np.zeros(3), np.zeros(3), attitude_valid=True,
+                             velocity_valid=mode.velocity, position_valid=mode.position,
+                             altitude_valid=True)
+        climbing = k * dt >= climb_after_s  # armed and holding first: the flapping settles
+        att_sp = AttitudeSetpoint(t_us, climb_rate_m_s=0.8 if climbing else 0.0)
+        u = law.update(t_us, state, climb if climbing else hold, att_sp, mode).controls
+        for _ in range(4):
+            x = Ad @ x + Bd @ u
+            if climbing and x[ix["w"]] < 0.0:
+                return k * dt - climb_after_s, u
+            pinned = np.zeros(11)
+            pinned[keep] = x[keep]
+            x = pinned
+    return None, u
+
+
+@pytest.fixture
+def skid_take_off():
+    """:func:`skid_lift_off_s`: ``skid_take_off("cascaded", (roll_deg, pitch_deg), mode, ...)``."""
+    return skid_lift_off_s

@@ -181,62 +181,16 @@ def test_acceleration_feed_forward_tightens_the_circle(heli_sim):
     assert err[1.0] < 0.6 * err[0.0], err
 
 
-def _lift_off_s(tilt_deg, climb_after_s=2.0, duration_s=10.0, **params):
-    """Seconds from a commanded climb to lift-off on skids (None: never), and the last controls.
-
-    Ground contact as the SITL plant's: while the heave velocity after a
-    substep is not upward the vehicle is pinned (attitude, rates and velocity
-    zero) and only the rotor's flapping and the yaw gyro state persist. The
-    estimator reports a constant tilt ``tilt_deg`` (roll, pitch) that the
-    skids do not let the law correct, as a ~1 deg accel-bias tilt error does.
-    """
-    from mavpilot.control.statespace import discretize
-    from mavpilot.laws import make_law
-    from mavpilot.params import ParamStore
-    from mavpilot.topics import AttitudeSetpoint
-
-    vehicle = load_vehicle("heli")
-    store = ParamStore()
-    law = make_law(vehicle, "cascaded", store)
-    for name, value in params.items():
-        store.set(name, value)
-    A, B, states, _ = vehicle.state_space()
-    ix = {n: i for i, n in enumerate(states)}
-    keep = [ix[n] for n in ("a_s", "b_s", "r_fb")]
-    dt = 1.0 / law.base_rate_hz
-    Ad, Bd = discretize(A, B, dt / 4)
-    hold = TrajectorySetpoint(0, np.zeros(3), np.zeros(3), 0.0)
-    # The climber's reference waiting 3 m up (NAV_LEASH_M) at the take-off rate.
-    climb = TrajectorySetpoint(0, np.array([0.0, 0.0, -3.0]), np.array([0.0, 0.0, -0.8]), 0.0)
-    mode = ControlMode(0, True, True, True, True, True)
-    euler = np.radians([tilt_deg[0], tilt_deg[1], 0.0])
-    x = np.zeros(11)
-    for k in range(int(round((climb_after_s + duration_s) / dt))):
-        t_us = int(round(k * dt * 1e6))
-        state = VehicleState(t_us, euler, np.zeros(3), np.zeros(3), np.zeros(3), attitude_valid=True,
-                             velocity_valid=True, position_valid=True, altitude_valid=True)
-        climbing = k * dt >= climb_after_s  # armed and holding first: the flapping settles
-        u = law.update(t_us, state, climb if climbing else hold, AttitudeSetpoint(t_us), mode).controls
-        for _ in range(4):
-            x = Ad @ x + Bd @ u
-            if climbing and x[ix["w"]] < 0.0:
-                return k * dt - climb_after_s, u
-            pinned = np.zeros(11)
-            pinned[keep] = x[keep]
-            x = pinned
-    return None, u
-
-
-def test_take_off_breaks_ground_contact_despite_a_tilt_estimate_error():
+def test_take_off_breaks_ground_contact_despite_a_tilt_estimate_error(skid_take_off):
     # Regression: with an estimated roll error of ~1 deg the ground cyclic's heave coupling
     # outweighed the P-only collective (capped at |Kv_z| * v_z_max = 0.04): no lift-off, ever.
-    t_off, u = _lift_off_s((1.3, -1.1), HCAS_LIFT_RATE=0.0)
+    t_off, u = skid_take_off("cascaded", (1.3, -1.1), None, HCAS_LIFT_RATE=0.0)
     assert t_off is None and u[2] == pytest.approx(0.04, abs=1e-3)  # the seed loop alone: stuck
-    t_off, u = _lift_off_s((1.3, -1.1))
+    t_off, u = skid_take_off("cascaded", (1.3, -1.1))
     assert t_off is not None and t_off < 1.0  # measured 0.32 s
     assert u[2] < 0.1  # only the collective needed to break the contact was added
     for tilt in ((0.0, 0.0), (-1.3, 1.1), (0.0, -2.0), (2.0, 0.0)):
-        t_off, _ = _lift_off_s(tilt, duration_s=3.0)
+        t_off, _ = skid_take_off("cascaded", tilt, None, duration_s=3.0)
         assert t_off is not None and t_off < 1.5, tilt
 
 
