@@ -240,3 +240,25 @@ def test_field_airspeed_loop_stable_only_with_the_5hz_reading_of_c_theta():
     printed_at_30 = VEH.controller("pitch", "field").as_control()
     assert _lifted_airspeed_radius(as_run, c_v) == pytest.approx(0.9806, abs=2e-3)
     assert _lifted_airspeed_radius(printed_at_30, c_v) == pytest.approx(1.0114, abs=2e-3)
+
+
+def test_bank_feed_forward_adds_to_c_h_in_position_modes_only_and_is_clipped():
+    ahead = TrajectorySetpoint(0, pos_ned_m=np.array([5000.0, 0.0, -60.0]))  # on the nose: e_h = 0
+    ff20 = AttitudeSetpoint(0, roll_rad=math.radians(20.0))
+    law, params, sim = make("field")
+    assert params["EL_ROLL_FF"] == 0.0  # the vehicle file's default (see its [guidance])
+    fly(law, sim, 0.1, lambda t, s: ahead, att=ff20)
+    assert law._phi_d == pytest.approx(0.0, abs=0.5)  # gain 0: C_h alone
+    for gain, ff_deg, mode, want in ((1.0, 20.0, ARMED, 20.0), (1.0, 50.0, ARMED, 30.0),
+                                     (0.5, 20.0, ARMED, 10.0),
+                                     (1.0, 20.0, ControlMode(0, armed=True, position=False), 0.0)):
+        law, params, sim = make("field")
+        params.set("EL_ROLL_FF", gain)
+        att = AttitudeSetpoint(0, roll_rad=math.radians(ff_deg))
+        fly(law, sim, 0.1, lambda t, s: ahead, mode=mode, att=att)
+        assert law._phi_d == pytest.approx(want, abs=0.5), (gain, ff_deg, mode)
+    # held on, the wing banks toward 20 deg and turns right (C_h then opposes leaving the bearing)
+    law, params, sim = make("field")
+    params.set("EL_ROLL_FF", 1.0)
+    log = fly(law, sim, 6.0, lambda t, s: ahead, att=ff20)
+    assert log[:, 2].max() > 15.0 and log[-1, 3] > 5.0

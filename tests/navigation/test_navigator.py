@@ -325,3 +325,16 @@ def test_wing_rtl_from_above_descends_to_rtl_altitude_over_home():
     r.run(150)
     radii = [math.hypot(*p[:2]) for _, p, _, _ in r.log[-600:]]
     assert max(radii) < 90.0 and -r.sim.pos[2] == pytest.approx(100.0, abs=2.0)
+
+
+def test_wing_attitude_setpoint_carries_the_bank_feed_forward_in_position_modes_only():
+    r = Rig("fixed_wing")
+    r.run(0.2)
+    r.arm()
+    r.run(120)  # loitering on the 80 m circle (NAV_LOIT_RAD_M)
+    ff = [math.degrees(o.attitude.roll_rad) for *_, o in r.log[-600:]]
+    want = math.degrees(math.atan(20.7 ** 2 / (9.80665 * 80.0)))  # 28.6 deg for 80 m at 20.7 m/s
+    assert np.median(ff) == pytest.approx(want, abs=3.0) and min(ff) > 0.0  # clockwise: right
+    r.mode("FBWB")
+    r.run(1.0)
+    assert r.out.attitude.roll_rad == 0.0

@@ -40,6 +40,14 @@ hold the heading captured at the loss, altitude from the barometer
 elevons, trim throttle (the plank is open-loop stable). Invalid airspeed:
 pitch command 0 deg. Invalid altitude: trim throttle. Leaving any of these
 re-engages every loop bumplessly from the surfaces last applied.
+
+Bank feed-forward. C_h's DC gain is ~0.17 deg of roll per deg of heading
+error, too little to fly a loiter or a tight waypoint turn on its own. In
+position guidance the navigator's bank for its lateral-acceleration demand,
+``atan(a_lat / g)`` (:mod:`mavpilot.navigation.guidance`), arrives as
+``attitude_sp.roll_rad``; the law adds ``EL_ROLL_FF`` times it (each clipped
+to EL_ROLL_MAX) to C_h's roll command, as ArduPlane adds its L1 demand.
+Heading hold (FBWB, GPS lost, a NaN target) gets none.
 """
 
 from __future__ import annotations
@@ -168,6 +176,9 @@ class ElevonLoops(Law):
                      "heading error sign into C_h: +1 h_d - h, -1 h - h_d (Table II C_h < 0)"),
             ParamDef("EL_XTRK_LOOK", 150.0, 0.0, 2000.0, "m",
                      "line-following lookahead; 0 = fly the bearing to the waypoint"),
+            ParamDef("EL_ROLL_FF", float(vehicle.get("guidance", "roll_ff_gain", default=1.0)),
+                     0.0, 2.0, "", "gain on the guidance's bank feed-forward (attitude_sp.roll_rad) "
+                     "added to C_h's roll command in position modes; 0 = C_h alone"),
             ParamDef("EL_MIX_ROLLPRI", 1.0, 0.0, 1.0, "", "1: roll keeps priority at elevon saturation, 0: pitch"),
         ]
         return defs
@@ -220,6 +231,7 @@ class ElevonLoops(Law):
         self._airspeed_trim = p["EL_AIRSPD_TRIM"]
         self._hdg_sign = 1.0 if p["EL_HDG_ESIGN"] >= 0 else -1.0
         self._look_m = p["EL_XTRK_LOOK"]
+        self._ff_gain = p["EL_ROLL_FF"]
 
     def _on_param(self, name: str, value: float) -> None:
         tag = f"EL{GAIN_SETS[self.gain_set]}_"
@@ -252,6 +264,7 @@ class ElevonLoops(Law):
         self._hold_alt: float | None = None
         self._leg: tuple[float, float, float, float] | None = None  # start n, e, target n, e
         self._theta_d = self._phi_d = 0.0
+        self._guiding = False  # the last heading command came from position guidance
         self._thr_inc = 0.0
         self._d_a = self._d_d = 0.0
         self._out = (0.0, 0.0, self.params["EL_THR_TRIM"])
@@ -337,7 +350,12 @@ class ElevonLoops(Law):
         if engage:
             ctl["heading"].initialize(e_h, 0.0)
         self._in["heading"] = e_h
-        self._phi_d = ctl["heading"].update(e_h)
+        phi_d = ctl["heading"].update(e_h)
+        ff = att_sp.roll_rad * _DEG if self._guiding else 0.0
+        if ff == ff and ff != 0.0:  # NaN: no feed-forward
+            lim = self._roll_max_deg
+            phi_d = min(max(phi_d + self._ff_gain * min(max(ff, -lim), lim), -lim), lim)
+        self._phi_d = phi_d
         # altitude -> throttle
         alt = -float(state.pos_ned_m[2])
         if mode.altitude and state.altitude_valid and math.isfinite(alt):
@@ -364,7 +382,8 @@ class ElevonLoops(Law):
                          mode: ControlMode, hdg_deg: float) -> float:
         """Heading command, degrees: line following to the target waypoint, or a hold."""
         n_t, e_t = float(sp.pos_ned_m[0]), float(sp.pos_ned_m[1])
-        if mode.position and state.position_valid and math.isfinite(n_t + e_t):
+        self._guiding = bool(mode.position and state.position_valid and math.isfinite(n_t + e_t))
+        if self._guiding:
             n, e = float(state.pos_ned_m[0]), float(state.pos_ned_m[1])
             self._hold_hdg = None
             leg = self._leg

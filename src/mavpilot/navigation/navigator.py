@@ -16,12 +16,16 @@ current=2, DO_REPOSITION via :meth:`reposition`), :meth:`set_attitude_target`,
 request it from the commander. Velocity and attitude targets time out after
 NAV_GUID_TMO_S of simulation time (ArduCopter's GUID_TIMEOUT): velocity
 goes to a hold at the current position, attitude to level.
+
+Wing: whenever the flyer guides on position, ``NavOutput.attitude.roll_rad``
+carries its bank feed-forward (:attr:`WingFlyer.roll_ff_rad`, atan(a_lat / g)),
+which the elevon law adds to its heading loop's roll command.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -244,7 +248,12 @@ class Navigator:
             self._nav = status.nav_mode
             self.f.reset(state)
             self._capture_alt_heading(state)
+        if not self.heli:
+            self.f.roll_ff_rad = math.nan  # set by the flyer when it guides on position
         sp, att = self._run(t_us, dt, state, status, pos_ok)
+        if not self.heli and math.isfinite(self.f.roll_ff_rad):
+            # The wing's bank feed-forward rides on the attitude setpoint (see guidance).
+            att = replace(att, roll_rad=self.f.roll_ff_rad)
         return self._output(t_us, (sp, att), status)
 
     # -- internals -------------------------------------------------------------
