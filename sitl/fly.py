@@ -171,6 +171,8 @@ def _run_action(ap: Autopilot, action: str, kwargs: dict, messages: list[str]) -
         for name, value in kwargs.items():
             ap.params.set(name, value)
         result, reason = 0, ""
+    elif action == "calibrate":  # MAV_CMD_PREFLIGHT_CALIBRATION: level and still, on the ground
+        result, reason = ap.start_accel_cal(kwargs.get("kind", "simple"))  # outcome: a STATUSTEXT event
     else:
         raise ValueError(f"unknown scenario action {action!r}")
     if result != 0:

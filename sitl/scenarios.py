@@ -178,6 +178,27 @@ _add(Scenario(
 ))
 
 
+def _takeoff_hold_mission(alt_m: float) -> tuple[dict[str, Any], ...]:
+    """Home, NAV_TAKEOFF to ``alt_m`` above home, then hold over home (NAV_LOITER_UNLIM)."""
+    rel = ms.FRAME_GLOBAL_RELATIVE_ALT_INT
+    return (dict(command=ms.NAV_WAYPOINT, frame=ms.FRAME_GLOBAL, north_m=0, east_m=0, alt_m=0),
+            dict(command=ms.NAV_TAKEOFF, frame=rel, north_m=0, east_m=0, alt_m=alt_m),
+            dict(command=ms.NAV_LOITER_UNLIM, frame=rel, north_m=0, east_m=0, alt_m=alt_m))
+
+
+_add(Scenario(
+    "calibrated-hover", "helicopter", 110.0,
+    "On the ground: simple accelerometer calibration (t = 0, EST_CAL_T), arm at 5 s, AUTO "
+    "take-off to 10 m and hold over home; gusts up to 1 m/s. Scored in the hover from t = 50 s "
+    "(heading_est_err: the accel bias's heading error, ~2.2 b_y/g without the calibration).",
+    start={"airborne": False},
+    wind={"gusts_max_m_s": 1.0},
+    mission=_takeoff_hold_mission(10.0),
+    script=((0.0, "calibrate", {"kind": "simple"}), (5.0, "arm", {}), (5.0, "mode", {"mode": COPTER_AUTO})),
+    measure_from_s=50.0,
+))
+
+
 def sysid_script(channels, hold_mode: int, sysid_mode: int, sid: dict[str, float],
                  start_s: float = 10.0, rest_s: float = 5.0):
     """(script, end time s): from ``start_s``, for each ``(channel, amplitude)`` set the

@@ -381,6 +381,27 @@ class Autopilot:
     def start_mission(self, seq: int | None = None) -> tuple[bool, str]:
         return self._nav_request(self.navigator.start_mission, seq)
 
+    def start_accel_cal(self, kind: str, on_done=None) -> tuple[int, str]:
+        """Level-and-still accelerometer calibration, ``"simple"`` or ``"level"``
+        (:mod:`mavpilot.estimation.calibration`), averaged over the next ticks' IMU samples.
+
+        (MAV_RESULT_ACCEPTED, "") = started: the outcome comes as a STATUSTEXT
+        event and ``on_done(AccelCalResult)`` (called inside a tick). Refused
+        (TEMPORARILY_REJECTED, why) while armed, running, or turning.
+        """
+        from mavpilot.commander.status import MAV_RESULT_TEMPORARILY_REJECTED as REJECTED
+
+        if self.status is not None and self.status.armed:
+            return REJECTED, "Accel calibration: disarm first"
+
+        def done(res) -> None:
+            self._events.messages.append((SEV_INFO if res.ok else SEV_WARNING, res.text))
+            if on_done is not None:
+                on_done(res)
+
+        ok, why = self.estimator.start_accel_cal(kind, done)
+        return (MAV_RESULT_ACCEPTED, "") if ok else (REJECTED, why)
+
     def _nav_request(self, fn, *args, **kwargs) -> tuple[bool, str]:
         ok, reason = fn(*args, **kwargs)
         if ok:

@@ -182,3 +182,70 @@ def test_repeated_timestamp_is_dropped_and_reset_forgets(sim_tools):
     h = est.health()
     assert h.bad_imu_samples == 0 and h.gps_lost and not est.state().attitude_valid
     assert est.origin == DEFAULT_HOME
+
+
+# -- accelerometer offsets and their calibration ---------------------------------
+ACC_BIAS = np.array([0.2, -0.4, 0.1])  # m/s^2, body
+
+
+def _biased(sim):
+    """Add ACC_BIAS to every accel sample of ``sim`` (the test generator has none)."""
+    from dataclasses import replace
+
+    imu = sim.imu
+    sim.imu = lambda t: replace(imu(t), accel_body_m_s2=imu(t).accel_body_m_s2 + ACC_BIAS)
+    return sim
+
+
+def _tilt_err_deg(est, sim, t):
+    return np.degrees(est.state().euler_rad[:2] - np.asarray(sim.truth(t)[0][:2]))
+
+
+def test_accel_offsets_are_subtracted_from_every_sample(sim_tools):
+    errs = {}
+    for ofs in ((0.0, 0.0, 0.0), tuple(ACC_BIAS)):
+        sim = _biased(sim_tools.SensorSim(sim_tools.static_level, seed=31))
+        est = sim_tools.make_estimator(EST_ACC_OFS_X=ofs[0], EST_ACC_OFS_Y=ofs[1], EST_ACC_OFS_Z=ofs[2])
+        sim.run(est, 20.0)
+        errs[ofs[0]] = _tilt_err_deg(est, sim, 20.0 - 1 / 50)
+    # Uncalibrated the bias is taken for tilt: roll +b_y/g... (atan2(-f_y, -f_z)), pitch +b_x/g.
+    np.testing.assert_allclose(errs[0.0], np.degrees([0.4, 0.2]) / 9.8, atol=0.3)
+    assert np.abs(errs[ACC_BIAS[0]]).max() < 0.25, errs
+
+
+def test_accel_calibration_sets_the_offsets_and_relevels(sim_tools):
+    sim = _biased(sim_tools.SensorSim(sim_tools.static_level, seed=32))
+    est = sim_tools.make_estimator()
+    changed, results = [], []
+    est._params.subscribe(lambda n, v: changed.append(n), prefix="EST_ACC_OFS")
+    assert est.start_accel_cal("simple") == (False, "Accel calibration: no IMU data yet")
+    sim.run(est, 5.0)
+    assert abs(_tilt_err_deg(est, sim, 5.0 - 1 / 50)[0]) > 1.5  # the bias as roll
+    assert est.start_accel_cal("simple", results.append) == (True, "")
+    assert est.start_accel_cal("level") == (False, "Accel calibration already running")
+    sim.run(est, 1.9, t0_s=5.0)
+    assert est.accel_cal_running and not results
+    sim.run(est, 0.2, t0_s=6.9)
+    assert not est.accel_cal_running and len(results) == 1 and results[0].ok, results
+    p = est._params
+    np.testing.assert_allclose([p["EST_ACC_OFS_X"], p["EST_ACC_OFS_Y"], p["EST_ACC_OFS_Z"]], ACC_BIAS, atol=0.01)
+    assert sorted(changed) == ["EST_ACC_OFS_X", "EST_ACC_OFS_Y", "EST_ACC_OFS_Z"]
+    assert np.abs(_tilt_err_deg(est, sim, 7.1 - 1 / 50)).max() < 0.1  # re-levelled at once
+    sim.run(est, 10.0, t0_s=7.1)
+    assert np.abs(_tilt_err_deg(est, sim, 17.1 - 1 / 50)).max() < 0.25
+
+
+def test_accel_calibration_refuses_a_turning_vehicle_and_fails_a_moved_one(sim_tools):
+    est = sim_tools.make_estimator()
+    sim_tools.SensorSim(sim_tools.roll_rate(20.0), seed=33).run(est, 2.0)
+    assert est.start_accel_cal("simple") == (False, "Accel calibration: vehicle moving")
+    with pytest.raises(ValueError, match="kind"):
+        est.start_accel_cal("gyro")
+    # Still at the request, then rolled to 20 deg during the averaging window (t = 5..6 s).
+    est, results = sim_tools.make_estimator(), []
+    sim = sim_tools.SensorSim(sim_tools.roll_and_back, seed=34)
+    sim.run(est, 4.5)
+    assert est.start_accel_cal("simple", results.append)[0]
+    sim.run(est, 3.0, t0_s=4.5)
+    assert len(results) == 1 and not results[0].ok and "moved" in results[0].text
+    assert all(est._params[f"EST_ACC_OFS_{a}"] == 0.0 for a in "XYZ")

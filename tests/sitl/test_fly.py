@@ -99,6 +99,31 @@ def test_same_seed_same_flight_and_a_different_seed_differs():
     assert not np.array_equal(a.pos_true[: a.n], c.pos_true[: c.n])
 
 
+@pytest.mark.parametrize("seed, uncalibrated_min_deg", [(3, 5.0), (2, 3.5)])
+def test_ground_accel_calibration_removes_the_hover_heading_error(seed, uncalibrated_min_deg):
+    # Accel bias b_y (seed 3: 0.46 m/s^2) is unobservable in a constant-heading hover: tilt off
+    # by b/g and heading by ~2.2 b_y/g through the mag inclination. Calibrated on the ground
+    # (level, still) before take-off, the estimate is right in the hover.
+    from dataclasses import replace
+
+    from sitl.metrics import wrap_pi
+    from sitl.scenarios import get_scenario
+
+    s = get_scenario("helicopter", "calibrated-hover")
+    uncal = replace(s, script=tuple(e for e in s.script if e[1] != "calibrate"))
+    mean_err = {}
+    for tag, scenario in (("with", s), ("without", uncal)):
+        r = fly("heli", "cascaded", scenario, seed=seed)
+        assert not r.crashed
+        rec = r.recorder
+        idx = rec.window(s.measure_from_s)
+        assert -rec.pos_true[idx, 2].min() > 9.0  # took off and hovers at 10 m
+        mean_err[tag] = np.degrees(wrap_pi(rec.euler_est[idx] - rec.euler_true[idx])).mean(axis=0)
+        assert any(t.startswith("Accel calibration done") for t in r.messages) == (tag == "with")
+    assert mean_err["without"][2] > uncalibrated_min_deg, mean_err
+    assert abs(mean_err["with"][2]) < 1.5 and np.abs(mean_err["with"][:2]).max() < 0.5, mean_err
+
+
 def test_unknown_scenario_names_the_choices():
     with pytest.raises(ValueError, match="choose one of .*gust-recovery"):
         fly("heli", None, "backflip")

@@ -4,6 +4,7 @@
 Start SITL first (``mavpilot sitl --vehicle heli``), then for example::
 
     python tools/examples/pymavlink_flight.py demo              # everything below in order
+    python tools/examples/pymavlink_flight.py calibrate         # on the ground, level and still
     python tools/examples/pymavlink_flight.py takeoff --alt 10
     python tools/examples/pymavlink_flight.py square --side 20
     python tools/examples/pymavlink_flight.py mission
@@ -87,6 +88,23 @@ def arm(m) -> None:
             return
         wait_until(m, lambda msg: msg.get_type() == "SYS_STATUS", "status", 5.0)
     raise RuntimeError("arming refused: see the vehicle's STATUSTEXT messages")
+
+
+def calibrate_accel(m, level_only: bool = False) -> None:
+    """Pre-flight accelerometer calibration, disarmed, level and still (MAVProxy ``accelcalsimple``
+    / ``level``): ACK IN_PROGRESS, a few seconds of averaging, then the result."""
+    m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_PREFLIGHT_CALIBRATION,
+                            0, 0, 0, 0, 0, 2 if level_only else 4, 0, 0)
+
+    def result(msg):
+        if msg.get_type() == "STATUSTEXT" and "calibration" in msg.text:
+            print(msg.text)  # "Accel calibration done: x y z" or "... FAILED: why"
+        return (msg.get_type() == "COMMAND_ACK" and msg.command == MAV.MAV_CMD_PREFLIGHT_CALIBRATION
+                and msg.result != MAV.MAV_RESULT_IN_PROGRESS)
+
+    ack = wait_until(m, result, "calibration result", 30)
+    if ack.result != MAV.MAV_RESULT_ACCEPTED:
+        raise RuntimeError(f"accel calibration refused or failed (MAV_RESULT {ack.result})")
 
 
 def takeoff(m, alt_m: float = 10.0) -> None:
@@ -190,6 +208,7 @@ def main(argv=None) -> int:
     p.add_argument("--connect", default="udpin:0.0.0.0:14550", help="pymavlink address")
     sub = p.add_subparsers(dest="cmd", required=True)
     sub.add_parser("demo")
+    sub.add_parser("calibrate").add_argument("--level", action="store_true", help="board level only (x/y)")
     sub.add_parser("takeoff").add_argument("--alt", type=float, default=10.0)
     sub.add_parser("square").add_argument("--side", type=float, default=20.0)
     sub.add_parser("mission")
@@ -200,11 +219,14 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     m = connect(args.connect)
     if args.cmd == "demo":
+        calibrate_accel(m)  # before arming: removes the accelerometer bias's tilt and heading error
         takeoff(m, 10.0)
         square(m, 20.0, 10.0)
         fly_mission(m)
         tune(m, "HCAS_KV_XY", -0.05)
         land(m)
+    elif args.cmd == "calibrate":
+        calibrate_accel(m, args.level)
     elif args.cmd == "takeoff":
         takeoff(m, args.alt)
     elif args.cmd == "square":

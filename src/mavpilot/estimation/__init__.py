@@ -13,15 +13,19 @@ from .attitude import (
     quat_to_euler,
     tilt_from_accel,
 )
+from .calibration import AccelCalibration, AccelCalResult, calibration_offsets
 from .estimator import Estimator, EstimatorHealth
 from .navigation import NavFilter
 
 __all__ = [
     "GRAVITY_M_S2",
+    "AccelCalResult",
+    "AccelCalibration",
     "AttitudeFilter",
     "Estimator",
     "EstimatorHealth",
     "NavFilter",
+    "calibration_offsets",
     "euler_to_quat",
     "quat_to_dcm",
     "quat_to_euler",

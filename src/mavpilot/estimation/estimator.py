@@ -3,35 +3,32 @@
 Wires the attitude filter (:mod:`.attitude`) and the navigation filter
 (:mod:`.navigation`) together, owns the GPS/baro bookkeeping (origin,
 baro offset, innovation gates, glitch resets, loss timeout, airspeed dead
-reckoning) and reports health for the commander. Time is the samples'
-simulation timestamps; nothing here reads a clock.
+reckoning; the GPS side is in :mod:`.gps_fusion`), the accelerometer
+offsets ``EST_ACC_OFS_*`` and their calibration (:mod:`.calibration`), and
+reports health for the commander. Time is the samples' simulation
+timestamps; nothing here reads a clock.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
-from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned
+from mavpilot.navigation.geodesy import GeoOrigin
 from mavpilot.params import ParamDef, ParamStore
-from mavpilot.topics import GpsSample, SensorSample, VehicleState
+from mavpilot.topics import SensorSample, VehicleState
 
-from .attitude import GRAVITY_M_S2, AttitudeFilter
+from . import calibration as cal
+from .attitude import GRAVITY_M_S2, AttitudeFilter, euler_to_quat, tilt_from_accel
+from .gps_fusion import GpsFusion, _floats3
 from .health import EstimatorHealth, RejectionGate as _Gate
 from .navigation import NavFilter
-from .parameters import estimator_param_defs
+from .parameters import ACC_OFS_MAX_M_S2, estimator_param_defs
 
 
-def _floats3(v) -> tuple[float, float, float]:
-    try:
-        a, b, c = v.tolist()  # ndarray: native floats, far cheaper than np.float64 math
-    except AttributeError:
-        a, b, c = v
-    return float(a), float(b), float(c)
-
-
-class Estimator:
+class Estimator(GpsFusion):
     """Attitude, velocity and position of the vehicle from its own sensors.
 
     Parameters
@@ -59,6 +56,8 @@ class Estimator:
         self._given_origin = origin
         self.att = AttitudeFilter()
         self.nav = self._new_nav()
+        self._cal: cal.AccelCalibration | None = None  # survives reset(): it averages raw samples
+        self._cal_done: Callable[[cal.AccelCalResult], None] | None = None
         self._load_params()
         params.subscribe(self._on_param, prefix="EST_")
         self.reset()
@@ -92,6 +91,7 @@ class Estimator:
         self._tout_us = int(p["EST_GPS_TOUT"] * 1e6)
         self._r_dr = p["EST_DR_V_NSE"] ** 2
         self._wind_tau_s = p["EST_WIND_TAU"]
+        self._acc_ofs = (p["EST_ACC_OFS_X"], p["EST_ACC_OFS_Y"], p["EST_ACC_OFS_Z"])
 
     def _nav_noise(self) -> tuple[float, float, float, float]:
         """Process noise of the nav filter: acceleration, vertical bias, horizontal bias and bias rate."""
@@ -162,6 +162,10 @@ class Estimator:
         if not math.isfinite(gx + gy + gz + fx + fy + fz):
             self._bad_imu += 1
             return
+        if self._cal is not None:  # raw samples, before the offsets it is about to replace
+            self._cal_sample(t, (gx, gy, gz), (fx, fy, fz), (mx, my, mz))
+        ox, oy, oz = self._acc_ofs
+        fx, fy, fz = fx - ox, fy - oy, fz - oz
         use_mag = math.isfinite(mx + my + mz)
         att = self.att
         self._cache = None
@@ -243,129 +247,56 @@ class Estimator:
     def _nav_ok(self, t: int) -> bool:
         return self._have_fix and t - self._last_fix_us <= self._tout_us
 
-    # -- GPS ---------------------------------------------------------------
-    def update_gps(self, sample: GpsSample) -> None:
-        """Fuse one GPS fix. Fixes below 3D or with non-finite position are ignored
-        (the loss timeout then runs); each stream is gated separately."""
-        if not isinstance(sample, GpsSample):
-            raise TypeError(f"update_gps needs a GpsSample, got {type(sample).__name__}")
-        lat, lon, alt = float(sample.lat_deg), float(sample.lon_deg), float(sample.alt_m)
-        if sample.fix_type < 3 or not math.isfinite(lat + lon + alt):
-            return
-        t = sample.timestamp_us
-        self._cache = None
-        if self._origin is None:
-            self._origin = GeoOrigin(lat, lon, alt)
-            self._ref_alt_m = alt
-        pn, pe, pd = lla_to_ned(lat, lon, alt, self._origin).tolist()
-        vn, ve, vd = _floats3(sample.vel_ned_m_s)
-        vel_ok = math.isfinite(vn + ve + vd)
-        eph = float(sample.eph_m)
-        epv = float(sample.epv_m)
-        sig_h = max(self._gps_p_nse, eph if math.isfinite(eph) else 0.0)
-        sig_v = max(self._gps_p_nse, epv if math.isfinite(epv) else 0.0)
-        r_pos, r_alt, r_vel = sig_h * sig_h, sig_v * sig_v, self._r_vel
-        nav = self.nav
-        gate = self._gate
+    # -- accelerometer calibration -------------------------------------------
+    def start_accel_cal(self, kind: str,
+                        on_done: Callable[[cal.AccelCalResult], None] | None = None) -> tuple[bool, str]:
+        """Start a level-and-still accelerometer calibration (:mod:`.calibration`).
 
-        if not self._have_fix or t - self._last_fix_us > self._tout_us:
-            # First fix, or back after a loss: take GPS as it is (the gate is meaningless now).
-            if self._have_fix:
-                self._recoveries += 1
-                self._last_reset_us = t
-            else:
-                if math.isfinite(self._baro_m):  # align baro with GPS at the first fix
-                    self._baro_offset_m = self._baro_m - alt
-                    self._baro_aligned = True
-                    nav.reset_d(0, pd, self._r_baro)
-                else:
-                    nav.reset_d(0, pd, r_alt)
-            nav.reset_ne(0, pn, pe, r_pos)
-            if vel_ok:
-                nav.reset_ne(1, vn, ve, r_vel)
-                nav.reset_d(1, vd, r_vel)
-            self._have_fix = True
-            self._last_fix_us = self._last_alt_us = t
-            self._dr_active = False
-            for g in (self._g_pos, self._g_vel, self._g_alt):
-                g.accept()
-            return
-        self._last_fix_us = t
-        self._dr_active = False
-
-        vel_fused = False
-        if vel_ok:
-            if nav.ne_test(1, vn, ve, r_vel) <= gate and nav.d_test(1, vd, r_vel) <= gate:
-                nav.fuse_ne(1, vn, ve, r_vel)
-                nav.fuse_d(1, vd, r_vel)
-                self._g_vel.accept()
-                self._update_wind(vn, ve, t)
-                vel_fused = True
-            elif self._g_vel.reject(t, self._glitch_us):
-                nav.reset_ne(1, vn, ve, r_vel)
-                nav.reset_d(1, vd, r_vel)
-                self._count_reset(t)
-
-        if nav.ne_test(0, pn, pe, r_pos) <= gate:
-            nav.fuse_ne(0, pn, pe, r_pos)
-            self._g_pos.accept()
-        elif self._g_pos.reject(t, self._glitch_us):
-            nav.reset_ne(0, pn, pe, r_pos)
-            self._count_reset(t)
-
-        if vel_fused and self._aiding_tilt():
-            self._aid_tilt()
-
-        # GPS altitude only trims the baro offset (complementary: baro short term, GPS long term).
-        if math.isfinite(self._baro_m):
-            innov = pd - nav.x_d[0]
-            if nav.d_test(0, pd, r_alt) <= gate:
-                k = min(1.0, (t - self._last_alt_us) * 1e-6 / self._baro_tau_s)
-                self._baro_offset_m += k * innov
-                self._g_alt.accept()
-            elif self._g_alt.reject(t, self._glitch_us):
-                self._baro_offset_m += innov
-                nav.reset_d(0, pd, r_alt)
-                self._count_reset(t)
-            self._last_alt_us = t
-        else:
-            nav.fuse_d(0, pd, r_alt)
-
-    def _aiding_tilt(self) -> bool:
-        """GPS-aided tilt in use (given GPS): EST_TILT_AID 2, or 1 without a pitot reading."""
-        return self._tilt_aid_mode >= 2 or (self._tilt_aid_mode == 1 and not self._airspeed > 3.0)
-
-    def _aid_tilt(self) -> None:
-        """Move the horizontal acceleration bias the GPS revealed into the attitude.
-
-        A tilt error ``e`` (NED) leaks ``e x R f`` into the NED acceleration;
-        with R f mostly down (``f_d`` < 0, about -g in hover and wings-level
-        flight, more in a turn or pull-up) that is ``(e_e f_d, -e_n f_d)``
-        North/East, which the navigation filter has estimated as its bias.
-        Unlike the gravity reference this holds while the vehicle
-        accelerates: GPS velocity tells what the acceleration really was.
+        It averages the next ``EST_CAL_T`` seconds of IMU samples (their
+        time stamps); at the end the offsets go to ``EST_ACC_OFS_*`` through
+        the parameter store, the attitude is re-levelled from the corrected
+        mean (ArduPilot resets its AHRS; gyro bias and navigation are kept
+        here), and ``on_done(result)`` is called from inside
+        :meth:`update_imu`. Returns (False, why) when one is running, no IMU
+        sample came yet, or the vehicle turns (``EST_CAL_GYR_SD``).
         """
-        f_d = self._fd_dt / self._fd_t if self._fd_t > 0.0 else -GRAVITY_M_S2
-        self._fd_dt = self._fd_t = 0.0
-        if f_d > -0.5 * GRAVITY_M_S2:  # no usable lever (free fall, inverted): leave it to the bias
-            return
-        b_n, b_e, c_n, c_e = self.nav.take_bias_ne()
-        self.att.correct_tilt_ned(-b_e / f_d, b_n / f_d, -c_e / f_d, c_n / f_d)
-        self._r = self.att.dcm()
-        self._tilt_aided = True
+        if kind not in cal.KINDS:
+            raise ValueError(f"accel calibration kind must be one of {cal.KINDS}, got {kind!r}")
+        if self._cal is not None:
+            return False, "Accel calibration already running"
+        if not self.att.initialised:
+            return False, "Accel calibration: no IMU data yet"
+        p = self._params
+        gyr_sd = math.radians(p["EST_CAL_GYR_SD"])
+        if math.sqrt(sum(w * w for w in self.att.rate)) > cal.START_RATE_SDS * gyr_sd:
+            return False, "Accel calibration: vehicle moving"
+        self._cal = cal.AccelCalibration(kind, p["EST_CAL_T"], p["EST_CAL_ACC_SD"], gyr_sd,
+                                         self._acc_ofs, ACC_OFS_MAX_M_S2)
+        self._cal_done = on_done
+        return True, ""
 
-    def _count_reset(self, t: int) -> None:
-        self._resets += 1
-        self._last_reset_us = t
+    @property
+    def accel_cal_running(self) -> bool:
+        return self._cal is not None
 
-    def _update_wind(self, vn: float, ve: float, t: int) -> None:
-        a = self._airspeed
-        if not a > 1.0:
+    def _cal_sample(self, t: int, gyro, accel, mag) -> None:
+        res = self._cal.add(t, gyro, accel, mag)
+        if res is None:
             return
-        r = self._r
-        k = min(1.0, 0.2 / self._wind_tau_s)  # GPS at ~5 Hz; exactness is not needed here
-        wn, we = self._wind_ne
-        self._wind_ne = (wn + k * (vn - a * r[0] - wn), we + k * (ve - a * r[3] - we))
+        done, self._cal, self._cal_done = self._cal_done, None, None
+        if res.ok:
+            for axis, value in zip("XYZ", res.offsets_m_s2):
+                self._params.set(f"EST_ACC_OFS_{axis}", value)  # -> _load_params; PARAM_VALUE out
+            ox, oy, oz = self._acc_ofs
+            f = (res.mean_accel_m_s2[0] - ox, res.mean_accel_m_s2[1] - oy, res.mean_accel_m_s2[2] - oz)
+            if math.isfinite(sum(res.mean_mag)):
+                self.att.initialise(f, res.mean_mag)
+            else:  # no magnetometer: level, heading kept
+                self.att.q = euler_to_quat(*tilt_from_accel(*f), self.att.euler()[2])
+            self._r = self.att.dcm()
+            self._cache = None
+        if done is not None:
+            done(res)
 
     # -- outputs -----------------------------------------------------------
     def state(self) -> VehicleState:

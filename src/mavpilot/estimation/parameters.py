@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from mavpilot.params import ParamDef
 
+#: Bound of each EST_ACC_OFS_* (m/s^2): ~18 deg of tilt, far beyond a MEMS turn-on bias.
+ACC_OFS_MAX_M_S2 = 3.0
+
 
 def estimator_param_defs() -> list[ParamDef]:
     """Every parameter :class:`~mavpilot.estimation.Estimator` reads, with defaults and bounds."""
@@ -39,4 +42,16 @@ def estimator_param_defs() -> list[ParamDef]:
         ParamDef("EST_GPS_TOUT", 1.0, 0.2, 30.0, "s", "No 3D fix this long: position/velocity invalid"),
         ParamDef("EST_DR_V_NSE", 2.0, 0.1, 20.0, "m/s", "Airspeed dead-reckoning velocity sigma; see docs"),
         ParamDef("EST_WIND_TAU", 10.0, 0.5, 600.0, "s", "Wind estimate time constant (airspeed vehicles)"),
+        ParamDef("EST_ACC_OFS_X", 0.0, -ACC_OFS_MAX_M_S2, ACC_OFS_MAX_M_S2, "m/s^2",
+                 "Accelerometer offset, body x, subtracted from every sample (set by the accel calibration)"),
+        ParamDef("EST_ACC_OFS_Y", 0.0, -ACC_OFS_MAX_M_S2, ACC_OFS_MAX_M_S2, "m/s^2",
+                 "Accelerometer offset, body y, subtracted from every sample (set by the accel calibration)"),
+        ParamDef("EST_ACC_OFS_Z", 0.0, -ACC_OFS_MAX_M_S2, ACC_OFS_MAX_M_S2, "m/s^2",
+                 "Accelerometer offset, body z, subtracted from every sample (set by the simple calibration)"),
+        ParamDef("EST_CAL_T", 2.0, 0.5, 30.0, "s", "Accel calibration averaging time (simulation time)"),
+        ParamDef("EST_CAL_ACC_SD", 0.1, 0.005, 2.0, "m/s^2",
+                 "Accel calibration: largest per-axis accel standard deviation of a still vehicle"),
+        ParamDef("EST_CAL_GYR_SD", 1.0, 0.05, 20.0, "deg/s",
+                 "Accel calibration: largest per-axis gyro standard deviation of a still vehicle "
+                 "(5x this body rate at the request: refused as moving)"),
     ]

@@ -204,6 +204,9 @@ COMMANDS: dict[int, CommandSpec] = {
         finite=(1,), ranges={1: _MSG_ID_RANGE}, doc="p1 message id; p2.. message-specific (NaN = unused)."),
     mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandSpec(
         doc="p1 1 = request AUTOPILOT_VERSION (NaN taken as 1)."),
+    mavlink2.MAV_CMD_PREFLIGHT_CALIBRATION: CommandSpec(
+        doc="p5 4 simple accel calibration, 2 board level (ACK IN_PROGRESS, then the final ACK); "
+            "p1-p4, p6, p7 (NaN = 0) and other p5 values: UNSUPPORTED."),
 }
 
 Handler = Callable[[CommandRequest], Any]

@@ -9,6 +9,13 @@ simulation time; nothing here blocks or reads a wall clock.
 
 Setpoints (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET) are applied only
 in GUIDED, as ArduPilot does; elsewhere they are ignored (counted).
+
+MAV_CMD_PREFLIGHT_CALIBRATION: param5 4 (simple accel) and 2 (board level)
+start the autopilot's accelerometer calibration, ACKed IN_PROGRESS; when
+it ends (a few seconds of simulation time later) a STATUSTEXT says
+"Accel calibration done"/"FAILED", PARAM_VALUE carries the new
+``EST_ACC_OFS_*``, and a second COMMAND_ACK gives ACCEPTED or FAILED.
+Every other calibration (gyro, compass, 6-point accel, ...) is UNSUPPORTED.
 """
 
 from __future__ import annotations
@@ -34,6 +41,9 @@ from mavpilot.topics import AttitudeSetpoint
 _M = mavlink2
 ACCEPTED, DENIED, UNSUPPORTED, FAILED = (_M.MAV_RESULT_ACCEPTED, _M.MAV_RESULT_DENIED,
                                          _M.MAV_RESULT_UNSUPPORTED, _M.MAV_RESULT_FAILED)
+IN_PROGRESS = _M.MAV_RESULT_IN_PROGRESS
+#: PREFLIGHT_CALIBRATION param5 -> the autopilot's accel calibration kind (4 simple, 2 board level).
+_ACCEL_CAL_KINDS = {4.0: "simple", 2.0: "level"}
 _POS_IGNORE, _VEL_IGNORE = 0b111, 0b111 << 3
 _YAW_IGNORE, _YAW_RATE_IGNORE = 1 << 10, 1 << 11
 _MAX_BYTES_PER_LINK = 16384  # per tick: bounds the work a flood can cause
@@ -55,6 +65,7 @@ class GcsInterface:
         self.streams = StreamService(router, sysid=sysid)
         self.ftp = FtpService(router, sysid=sysid)
         self.text = StatusTextOut(router)
+        self._cal_finished: list = []  # (request, AccelCalResult) awaiting their final COMMAND_ACK
         for svc in (self.commands, self.params, self.missions, self.streams, self.ftp):
             svc.subscribe(router)
         self.streams.register_commands(self.commands)
@@ -86,6 +97,9 @@ class GcsInterface:
         self.params.tick(t_us)
         self.missions.tick(t_us)
         self._announce(t_us)
+        for req, res in self._cal_finished:  # after the STATUSTEXT saying why
+            self.commands.ack(req, ACCEPTED if res.ok else FAILED)
+        self._cal_finished.clear()
         built: dict[str, object] = {}  # each message is built once per tick, shared by the links
         for link_id in self.router.links():
             for name in self.streams.due(link_id, t_us):
@@ -137,6 +151,7 @@ class GcsInterface:
         reg(_M.MAV_CMD_DO_REPOSITION, self._cmd_reposition)
         reg(_M.MAV_CMD_DO_CHANGE_SPEED, self._cmd_change_speed)
         reg(_M.MAV_CMD_MISSION_START, self._cmd_mission_start)
+        reg(_M.MAV_CMD_PREFLIGHT_CALIBRATION, self._cmd_preflight_calibration)
 
     @staticmethod
     def _result(ok_reason: tuple) -> tuple[int, str]:
@@ -215,6 +230,17 @@ class GcsInterface:
         if result[0] != ACCEPTED:
             return result
         return self._result(self.ap.start_mission(first))
+
+    def _cmd_preflight_calibration(self, req):
+        for i in (1, 2, 3, 4, 6, 7):  # NaN = 0 = not requested
+            v = req.param(i)
+            if math.isfinite(v) and v != 0.0:
+                return UNSUPPORTED, f"Calibration param{i} {v:g} unsupported"
+        kind = _ACCEL_CAL_KINDS.get(req.p5)
+        if kind is None:  # 1 = 6-point accel (needs the user to turn the vehicle), 3, 76, ...
+            return UNSUPPORTED, f"Calibration param5 {req.p5:g} unsupported: use 4 or 2"
+        result, reason = self.ap.start_accel_cal(kind, on_done=lambda res: self._cal_finished.append((req, res)))
+        return (IN_PROGRESS, "") if result == ACCEPTED else (result, reason)
 
     def _on_set_mode(self, msg, src) -> None:
         """The SET_MODE message (pymavlink's set_mode): answered with COMMAND_ACK(11), as ArduPilot does."""
