@@ -287,8 +287,12 @@ def test_wing_refuses_velocity_targets():
     assert r.nav.set_guided_target(None, [1, 0, 0])[1] == "the wing takes guided position targets only"
 
 
-def test_wing_rtl_returns_and_loiters_over_home_at_rtl_altitude():
-    r = Rig("fixed_wing", start=(800, 300, -60))
+@pytest.mark.parametrize("start", [
+    (800, 300, -60),    # below the RTL altitude: climbs to it
+    (900, -400, -150),  # above: descends to it (ArduPlane; the heli keeps the higher of the two)
+])
+def test_wing_rtl_returns_and_loiters_over_home_at_rtl_altitude(start):
+    r = Rig("fixed_wing", start=start)
     r.run(0.2)
     r.arm()
     r.mode("RTL")
@@ -314,17 +318,6 @@ def test_absurd_but_finite_guided_targets_are_refused(pos, vel, why):
     nav = Navigator("helicopter", p, Mission(), DEFAULT_HOME)
     ok, reason = nav.set_guided_target(pos, vel)
     assert not ok and why in reason
-
-
-def test_wing_rtl_from_above_descends_to_rtl_altitude_over_home():
-    # ArduPlane: RTL flies home at the RTL altitude (the heli keeps the higher of the two).
-    r = Rig("fixed_wing", start=(900, -400, -150))
-    r.run(0.2)
-    r.arm()
-    r.mode("RTL")
-    r.run(150)
-    radii = [math.hypot(*p[:2]) for _, p, _, _ in r.log[-600:]]
-    assert max(radii) < 90.0 and -r.sim.pos[2] == pytest.approx(100.0, abs=2.0)
 
 
 def test_wing_attitude_setpoint_carries_the_bank_feed_forward_in_position_modes_only():
