@@ -28,8 +28,9 @@ def main(argv=None) -> int:
     p.add_argument("--log-rate", type=float, default=None, help="default 50 Hz helicopter, 30 Hz wing")
     p.add_argument("--rate", type=float, default=5.0, help="ARX fit rate (wing)")
     p.add_argument("--use-doublets", action="store_true", help="wing: fit on doublets too")
-    p.add_argument("--wing-method", choices=["oe", "arx"], default="oe",
-                   help="wing: output error on Euler rates (oe) or ARX on gyro rates (arx)")
+    p.add_argument("--wing-method", choices=["pem", "oe", "arx"], default="pem",
+                   help="wing: prediction error (AR noise model) or output error on Euler rates "
+                        "(pem, oe) or ARX on gyro rates (arx)")
     args = p.parse_args(argv)
 
     from mavpilot.models import VehicleFileError, load_vehicle
@@ -41,14 +42,16 @@ def main(argv=None) -> int:
         data = pipeline.load(args.log, base, args.log_rate)
         report = {"segments": [s.as_dict() for s in find_segments(data)]}
         kinds = ("sweep", "doublet") if args.use_doublets and base.kind != "helicopter" else ("sweep",)
-        outs = "euler" if args.wing_method == "oe" else "rates"
+        outs = "euler" if args.wing_method in ("pem", "oe") else "rates"
         sets = pipeline.prepared(data, base, kinds=kinds, wing_outputs=outs)
         if base.kind == "helicopter":
             A, B, fit = pipeline.fit_heli(sets, base)
             new = vehicle_out.write_heli(base, A, B, args.out, {"log": args.log, "method": "freq"})
-        elif args.wing_method == "oe":
-            models, fit = pipeline.fit_wing_oe(sets, base)
-            new = vehicle_out.write_wing(base, models, args.out, {"log": args.log, "method": "oe"})
+        elif args.wing_method in ("pem", "oe"):
+            order = pipeline.WING_NOISE_ORDER if args.wing_method == "pem" else 0
+            models, fit = pipeline.fit_wing_oe(sets, base, noise_order=order)
+            new = vehicle_out.write_wing(base, models, args.out, {"log": args.log, "method": args.wing_method,
+                                                                   "noise_order": order})
         else:
             _, models, fit = pipeline.fit_wing(sets, fit_rate_hz=args.rate)
             new = vehicle_out.write_wing(base, models, args.out, {"log": args.log, "method": "arx"})

@@ -50,15 +50,14 @@ def test_rate_response_is_the_angle_derivative():
     assert y[0] == 0.0 and y[1:] == pytest.approx(2.0 * np.exp(-t[1:]), rel=1e-9)
 
 
-@pytest.mark.parametrize("name", ["q_dA", pytest.param("p_dD", marks=pytest.mark.xfail(
-    strict=True, reason="open: on a 60 s noise-free record (8)'s pair converges 25 % off (flat valley of "
-                        "the near pole-zero cancellation); the 150 s SITL sweeps do recover it"))])
+# (8) on this record once stopped 25 % off: the solver's default finite-difference step
+# turned the columns' round-off into gradient noise (fit_rate_oe's diff_step)
+@pytest.mark.parametrize("name", ["q_dA", "p_dD"])
 def test_paper_models_recovered_noise_free(wing, name):
     vehicle = wing[0]
     recs, num, den = _records(vehicle, name, 2.0, 0.0)
     k, zm, T = wo.angle_map(vehicle, wo.OE_MODELS[name][2])
-    # start: the true free poles moved by 30 % (an a-priori model); from the generic start
-    # (8) on this 60 s record ends in a wrong valley
+    # start: the true free poles moved by 30 % (an a-priori model)
     start = [p * 1.3 for p in np.roots(den) if abs(p - np.log(zm) / T) > 1e-6]
     fit = oe.fit_rate_oe(recs, RATE_HZ, 3, [np.log(zm) / T], start_poles_s=start)
     # (8)'s real pole nearly cancels its zero: the cost is flat along it even without noise,
@@ -82,6 +81,27 @@ def test_noisy_fit_has_cramer_rao_bounds_that_cover_the_error(wing):
     err = 100 * abs(fit.dc_gain / dc - 1)
     assert 0 < fit.cr_dc_percent < 10 and err < 4 * fit.cr_dc_percent, (err, fit.cr_dc_percent)
     assert fit.sigma == pytest.approx(0.1, rel=0.1)
+
+
+def test_prediction_error_fits_an_ar_noise_model(wing):
+    """Coloured (AR(1), pole 0.8) output noise: the noise model is found, the residual whitened,
+    the model as good as output error's and its Cramer-Rao bound honest."""
+    from scipy import signal
+
+    vehicle = wing[0]
+    recs, num, den = _records(vehicle, "q_dA", 2.0, 0.0)
+    u, y = recs[0]
+    rng = np.random.default_rng(np.random.SeedSequence(4))
+    y = y + signal.lfilter([1.0], [1.0, -0.8], 0.1 * rng.standard_normal(u.size))
+    k, zm, T = wo.angle_map(vehicle, "theta_q")
+    fit = oe.fit_rate_oe([(u, y)], RATE_HZ, 3, [np.log(zm) / T], noise_order=1)
+    assert fit.noise_ar == pytest.approx([-0.8], abs=0.03)
+    assert fit.sigma == pytest.approx(0.1, rel=0.05)  # the whitened residual is the driving noise
+    dc = np.polyval(num, 0) / np.polyval(den, 0)
+    err = 100 * abs(fit.dc_gain / dc - 1)
+    assert err < 4 * fit.cr_dc_percent < 10, (err, fit.cr_dc_percent)
+    with pytest.raises(oe.OeError, match="noise_order"):
+        oe.fit_rate_oe([(u[:30], y[:30])], RATE_HZ, 3, noise_order=20)
 
 
 def test_bad_input_is_refused():

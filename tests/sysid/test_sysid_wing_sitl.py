@@ -1,8 +1,10 @@
-"""End to end in SITL, wing: fly the SYSTEMID sweeps, identify (7) and (8) by output error.
+"""End to end in SITL, wing: fly the SYSTEMID sweeps, identify (7) and (8) by prediction error.
 
 The plant is the P15035 (7)-(9) realised in continuous time with the paper's
 rate-to-angle maps (sitl/elevon_plant.py); the log carries the estimator's
-body rates (gyro + noise) and attitude, turned into Euler rates. Accepted:
+body rates (gyro - estimated bias) and attitude, turned into Euler rates; the
+fit whitens the residual with an AR(4) noise model (``pipeline.fit_wing_oe``'s
+default). Seeds 1 and 2 (seed 2 failed plain output error). Accepted:
 (7)'s poles and DC gain within 10 %, (8)'s oscillatory pair and DC gain within
 10 %. (8)'s real pole (0.912, nearly cancelling its zero 0.9044) is not
 identified by closed-loop data: its Cramer-Rao bound is > 10 % and the test
@@ -34,15 +36,15 @@ def _pole_errors(got, ref):
     return np.array([np.min(np.abs(pg - p)) / abs(p) for p in pr]), pr
 
 
-@pytest.fixture(scope="module")
-def wing_identified(tmp_path_factory):
+@pytest.fixture(scope="module", params=[1, 2], ids=lambda s: f"seed{s}")
+def wing_identified(tmp_path_factory, request):
     d = tmp_path_factory.mktemp("wsid")
-    r = fly("elevon", None, "sysid", seed=1, flight_log=str(d / "wing.tlog"))
+    r = fly("elevon", None, "sysid", seed=request.param, flight_log=str(d / "wing.tlog"))
     assert not r.crashed
     base = load_vehicle("elevon")
     data = pipeline.load(d / "wing.tlog", base, None)
     models, rep = pipeline.fit_wing_oe(pipeline.prepared(data, base, wing_outputs="euler"), base)
-    new = vehicle_out.write_wing(base, models, d / "wing_id.toml", {"log": "wing.tlog", "method": "oe"})
+    new = vehicle_out.write_wing(base, models, d / "wing_id.toml", {"log": "wing.tlog", "method": "pem"})
     return r, base, new, models, rep, pipeline.validate(data, new, wing_outputs="euler")
 
 
@@ -60,6 +62,7 @@ def test_wing_pitch_model_7_poles_and_dc_within_10_percent(wing_identified):
     assert np.all(err < 0.10), err
     assert wo.model_dc(_ref(new, "q_dA")) == pytest.approx(wo.model_dc(_ref(base, "q_dA")), rel=0.10)
     assert rep["q_dA"]["dc_gain"] == pytest.approx(wo.model_dc(_ref(base, "q_dA")), rel=0.10)
+    assert rep["q_dA"]["method"] == "pem" and len(rep["q_dA"]["noise_ar"]) == pipeline.WING_NOISE_ORDER
 
 
 def test_wing_roll_model_8_pair_and_dc_within_10_percent(wing_identified):

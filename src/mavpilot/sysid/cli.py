@@ -30,15 +30,19 @@ def add_subcommands(parser, handler) -> None:
     p = sub.add_parser("fit", help="identify a model from the sweeps and write a vehicle file",
                        description="Fit the base vehicle's model to the log's sweeps: helicopter: "
                                    "frequency-domain fit of the 11-state model entries; wing: MIMO ARX "
-                                   "(7)-(9) by output error on Euler rates (oe, (7) and (8); (9) kept from the base) "
+                                   "(7)-(9) by prediction error on Euler rates (pem: output error with an AR noise "
+                                   "model; oe: without; (7) and (8), (9) kept from the base) "
                                    "or MIMO ARX on gyro rates (arx, the paper's method). Writes a vehicle "
                                    "file that fly/sitl/design accept.")
     common(p, "heli")
     p.add_argument("--out", required=True, metavar="NEW.toml", help="vehicle file to write")
-    p.add_argument("--method", choices=["oe", "arx", "freq"], default=None,
-                   help="oe (wing default), arx (wing, gyro q p r = (7)-(9) as on the MP2028) or freq (helicopter)")
+    p.add_argument("--method", choices=["pem", "oe", "arx", "freq"], default=None,
+                   help="pem (wing default), oe (pem without the noise model), arx (wing, gyro q p r = "
+                        "(7)-(9) as on the MP2028) or freq (helicopter)")
+    p.add_argument("--noise-order", type=int, default=None,
+                   help="pem: AR order of the noise model (default 4 at the 30 Hz ticks)")
     p.add_argument("--cr-max", type=float, default=None,
-                   help="oe: a real pole with a larger Cramer-Rao bound (%%) is fixed at the base file's (off)")
+                   help="pem/oe: a real pole with a larger Cramer-Rao bound (%%) is fixed at the base file's (off)")
     p.add_argument("--na", type=int, default=3, help="ARX denominator order")
     p.add_argument("--nb", type=int, default=2, help="ARX numerator length")
     p.add_argument("--nk", type=int, default=1, help="ARX input delay (samples)")
@@ -53,7 +57,7 @@ def add_subcommands(parser, handler) -> None:
     common(p, "heli")
     p.add_argument("--plots", metavar="DIR", default=None, help="write measured-vs-simulated PNGs here")
     p.add_argument("--wing-outputs", choices=["euler", "rates"], default="euler",
-                   help="wing: compare Euler rates (the oe models' outputs) or gyro q p r (arx)")
+                   help="wing: compare Euler rates (the pem/oe models' outputs) or gyro q p r (arx)")
     p.set_defaults(func=handler("mavpilot.sysid.cli:validate_main"))
 
 
@@ -106,14 +110,14 @@ def fit_main(args) -> int:
     from mavpilot.sysid.segments import NoExcitationError
 
     vehicle, data = _load(args)
-    method = args.method or ("freq" if vehicle.kind == "helicopter" else "oe")
+    method = args.method or ("freq" if vehicle.kind == "helicopter" else "pem")
     try:
         f0, f1 = (float(x) for x in args.band.split(","))
     except ValueError:
         raise _err(f"--band {args.band!r}: expected F0,F1 in Hz") from None
     try:
         kinds = ("sweep", "doublet") if args.use_doublets and vehicle.kind != "helicopter" else ("sweep",)
-        outs = "euler" if method == "oe" else "rates"
+        outs = "euler" if method in ("pem", "oe") else "rates"
         sets = pipeline.prepared(data, vehicle, kinds=kinds, wing_outputs=outs)
         info = {"log": str(args.log), "method": method, "segments": len(sets)}
         if vehicle.kind == "helicopter":
@@ -122,13 +126,15 @@ def fit_main(args) -> int:
             A, B, report = pipeline.fit_heli(sets, vehicle, f0, f1)
             info["changed"] = report.get("changed", [])
             vehicle_out.write_heli(vehicle, A, B, args.out, info)
-        elif method == "oe":
-            models, report = pipeline.fit_wing_oe(sets, vehicle, cr_max_percent=args.cr_max)
-            info.update(rate_hz=sets[0].rate_hz, fixed=[k for k, v in report.items() if v["fixed_poles_s"]])
+        elif method in ("pem", "oe"):
+            order = 0 if method == "oe" else (pipeline.WING_NOISE_ORDER if args.noise_order is None
+                                              else args.noise_order)
+            models, report = pipeline.fit_wing_oe(sets, vehicle, cr_max_percent=args.cr_max, noise_order=order)
+            info.update(rate_hz=sets[0].rate_hz, noise_order=order, fixed=[k for k, v in report.items() if v["fixed_poles_s"]])
             vehicle_out.write_wing(vehicle, models, args.out, info)
         else:
             if method != "arx":
-                raise _err("wing identification uses --method oe or arx (the P15035 (7)-(9) structure)")
+                raise _err("wing identification uses --method pem, oe or arx (the P15035 (7)-(9) structure)")
             _, models, report = pipeline.fit_wing(sets, args.na, args.nb, args.nk, args.rate)
             info.update(na=args.na, nb=args.nb, nk=args.nk, rate_hz=args.rate)
             vehicle_out.write_wing(vehicle, models, args.out, info)

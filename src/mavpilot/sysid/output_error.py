@@ -1,4 +1,4 @@
-"""Output-error fit of a continuous angle model from its measured rate (wing (7), (8)).
+"""Output-error / prediction-error fit of a continuous angle model from its measured rate (wing (7), (8)).
 
 The model is an angle ``Y(s)/U(s) = N(s) / (P_fix(s) D(s))``, strictly
 proper, with some poles known (``fixed_poles_s``, e.g. a vehicle file's
@@ -16,6 +16,11 @@ linear least squares and ``D``'s coefficients by
 bounds come from the full Jacobian at the solution (numerator, initial
 states and offsets included), scaled by the residual variance, as
 :func:`mavpilot.sysid.freqresp.fit_frf` does for its parameters.
+
+With ``noise_order > 0`` the residual is whitened by a fitted AR noise
+model before the projection (a prediction-error fit with
+``H = 1 / C(q)``): output error is consistent in closed loop only for white
+noise, because the loop feeds past noise into the input.
 
 Everything here is plain numpy in / out; units are the caller's (the wing
 pipeline uses degrees and deg/s).
@@ -122,7 +127,9 @@ class OeFit:
     cr_dc_percent : float
         Cramer-Rao bound of ``dc_gain``, %.
     sigma : float
-        Residual rms (output units).
+        Residual rms (output units; whitened residual when ``noise_ar`` is not empty).
+    noise_ar : ndarray
+        ``c_1 .. c_n`` of the AR noise model's ``C(q)`` (empty for output error).
     """
 
     num_s: np.ndarray
@@ -137,6 +144,7 @@ class OeFit:
     success: bool
     cost: float
     extra: dict = field(default_factory=dict)
+    noise_ar: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def discrete(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """ZOH discretisation of the angle model at ``dt_s`` as (num, den) in z (descending)."""
@@ -150,7 +158,8 @@ class OeFit:
                 "poles_s": [str(np.round(p, 4)) for p in self.poles_s],
                 "fixed_poles_s": [str(np.round(p, 4)) for p in self.fixed_poles_s],
                 "dc_gain": self.dc_gain, "cr_poles_percent": self.cr_poles_percent.tolist(),
-                "cr_dc_percent": self.cr_dc_percent, "sigma": self.sigma, "success": self.success}
+                "cr_dc_percent": self.cr_dc_percent, "sigma": self.sigma, "success": self.success,
+                "noise_ar": self.noise_ar.tolist()}
 
 
 def _check(records, rate_hz):
@@ -185,8 +194,21 @@ def _design(den, poles, recs, rate_hz):
     return Phi
 
 
+def _whiten(X, lengths, c: np.ndarray):
+    """Each record's rows of ``X`` through the FIR ``1 + c_1 q^-1 + ...``, the first ``len(c)`` rows dropped.
+
+    The dropped rows are where the filter would reach before the record's start.
+    """
+    C, skip, out, r0 = np.r_[1.0, c], len(c), [], 0
+    for n in lengths:
+        blk = X[r0:r0 + n]
+        out.append((signal.lfilter(C, [1.0], blk, axis=0) if skip else blk)[skip:])
+        r0 += n
+    return np.concatenate(out, axis=0)
+
+
 def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=(),
-                start_poles_s=None, max_nfev: int = 400) -> OeFit:
+                start_poles_s=None, max_nfev: int = 400, noise_order: int = 0) -> OeFit:
     """Fit ``N(s) / (P_fix(s) D(s))`` to measured angle rates (module docstring).
 
     Parameters
@@ -201,12 +223,21 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
         Known poles (rad/s; conjugate pairs both listed).
     start_poles_s : sequence of complex, optional
         Starting free poles; default a generic real pole at -1 and pairs at -3 +- 6j.
+    noise_order : int
+        0: output error (white output noise). ``n > 0``: prediction error with an
+        AR(n) noise model, ``y = G u + e / C(q)``, ``C = 1 + c_1 q^-1 + .. + c_n q^-n``
+        (Box-Jenkins with an all-pole noise filter): the residual is whitened by
+        ``C`` and ``C`` is fitted jointly with ``D`` (after an output-error start).
+        In closed loop coloured noise fed back into ``u`` biases output error;
+        the whitened fit is consistent when ``C`` whitens the noise.
     """
     recs = _check(records, rate_hz)
     fixed = np.asarray(fixed_poles_s, complex)
-    m = int(n_free_poles)
+    m, nc = int(n_free_poles), int(noise_order)
     if m < 1:
         raise OeError(f"n_free_poles must be >= 1, got {n_free_poles}")
+    if nc < 0 or any(u.size <= 2 * nc + 10 for u, _ in recs):
+        raise OeError(f"noise_order must be >= 0 and well below each record's length, got {noise_order}")
     if start_poles_s is None:
         start = [-1.0] * (m % 2) + [-3.0 + 6.0j, -3.0 - 6.0j] * (m // 2)
     else:
@@ -214,6 +245,7 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
     if len(start) != m:
         raise OeError(f"start_poles_s has {len(start)} poles, n_free_poles is {m}")
     p_fix = np.real(np.poly(fixed)) if fixed.size else np.array([1.0])
+    lengths = [u.size for u, _ in recs]
     y_all = np.concatenate([y for _, y in recs])
 
     def parts(a):
@@ -221,31 +253,48 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
         poles = np.concatenate([fixed, np.roots(np.r_[1.0, a])])
         return den, poles
 
-    def solve(a):
+    def design(a):
         den, poles = parts(a)
-        Phi = _design(den, poles, recs, rate_hz)
-        scale = np.maximum(np.linalg.norm(Phi, axis=0), 1e-300)
-        th = np.linalg.lstsq(Phi / scale, y_all, rcond=1e-12)[0] / scale
-        return th, y_all - Phi @ th, Phi
+        return _design(den, poles, recs, rate_hz)
 
-    a0 = np.real(np.poly(start))[1:]
-    sol = optimize.least_squares(lambda a: solve(a)[1], a0, x_scale="jac", xtol=1e-12, ftol=1e-12,
-                                 gtol=1e-12, max_nfev=max_nfev)
-    a = sol.x
-    th, res, Phi = solve(a)
+    def solve(x):
+        a, c = x[:m], x[m:]
+        Phi = design(a)
+        Pw, yw = _whiten(Phi, lengths, c), _whiten(y_all, lengths, c)
+        scale = np.maximum(np.linalg.norm(Pw, axis=0), 1e-300)
+        th = np.linalg.lstsq(Pw / scale, yw, rcond=1e-12)[0] / scale
+        return th, yw - Pw @ th, Phi, Pw
+
+    # diff_step: the simulated columns carry ~1e-10 relative round-off (polynomial
+    # filters with poles near z = 1); scipy's default step (1.5e-8) turns that into
+    # gradient noise that stops the solver early on the flat valley of the pair
+    opts = dict(x_scale="jac", diff_step=1e-4, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
+    zeros = np.zeros(nc)
+    sol = optimize.least_squares(lambda a: solve(np.r_[a, zeros])[1], np.real(np.poly(start))[1:], **opts)
+    x, nfev = np.r_[sol.x, zeros], sol.nfev
+    if nc:
+        sol = optimize.least_squares(lambda v: solve(v)[1], x, **opts)
+        x, nfev = sol.x, nfev + sol.nfev
+    a, c = x[:m], x[m:]
+    th, res, Phi, Pw = solve(x)
     den, _ = parts(a)
     n = len(den) - 1
     num = th[:n]
-    # full Jacobian of the residual: d/da by central differences with the linear parameters held
-    Ja = np.zeros((y_all.size, m))
+    # full Jacobian of the whitened residual over [a, c, linear parameters]
+    raw = y_all - Phi @ th
+    Ja = np.zeros((res.size, m))
     for i in range(m):
-        h = 1e-6 * max(1.0, abs(a[i]))
+        h = 1e-4 * max(1.0, abs(a[i]))
         e = np.zeros(m)
         e[i] = h
-        Ja[:, i] = -(_design(parts(a + e)[0], parts(a + e)[1], recs, rate_hz) @ th
-                     - _design(parts(a - e)[0], parts(a - e)[1], recs, rate_hz) @ th) / (2 * h)
-    J = np.hstack([Ja, -Phi])
-    dof = max(1, y_all.size - J.shape[1])
+        Ja[:, i] = -_whiten((design(a + e) - design(a - e)) @ th, lengths, c) / (2 * h)
+    Jc = np.zeros((res.size, nc))
+    for i in range(nc):  # d/dc_i of C(q) raw is raw delayed by i + 1 samples
+        lag = np.zeros(nc)
+        lag[i] = 1.0
+        Jc[:, i] = _whiten(raw, lengths, lag) - _whiten(raw, lengths, np.zeros(nc))
+    J = np.hstack([Ja, Jc, -Pw])
+    dof = max(1, res.size - J.shape[1])
     s2 = float(res @ res) / dof
     sc = np.maximum(np.linalg.norm(J, axis=0), 1e-300)  # column scaling: J^T J spans many decades
     cov = s2 * np.linalg.pinv((J / sc).T @ (J / sc), rcond=1e-13) / np.outer(sc, sc)
@@ -267,14 +316,14 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
     den0 = den[-1]
     if abs(den0) > 0:
         dc = float(num[-1] / den0)
-        # dc = num_0 / den_0(a): gradient over [a, num]
+        # dc = num_0 / den_0(a): gradient over [a, c, num]
         g = np.zeros(J.shape[1])
-        g[m + n - 1] = 1.0 / den0
+        g[m + nc + n - 1] = 1.0 / den0
         g[m - 1] = -num[-1] * p_fix[-1] / den0 ** 2
         cr_dc = 100.0 * float(np.sqrt(max(g @ cov @ g, 0.0))) / max(abs(dc), 1e-300)
     else:
         dc, cr_dc = float("inf"), float("nan")
     return OeFit(num_s=num, den_s=den, poles_s=poles, fixed_poles_s=fixed, dc_gain=dc,
                  cr_poles_percent=cr_p, cr_dc_percent=cr_dc, sigma=float(np.sqrt(s2)),
-                 n_samples=int(y_all.size), success=bool(sol.success), cost=float(sol.cost),
-                 extra={"nfev": int(sol.nfev)})
+                 n_samples=int(res.size), success=bool(sol.success), cost=float(0.5 * res @ res),
+                 extra={"nfev": int(nfev)}, noise_ar=np.asarray(c, float))

@@ -38,6 +38,9 @@ HELI_OUT = ("p", "q", "r", "w")
 WING_OUT = ("q", "p", "r")
 WING_ANGLE_OUT = ("theta", "phi", "r")
 WING_MODELS = (("q_dA", 0, 0), ("p_dD", 1, 1), ("r_dD", 2, 1))  # (name, output, input)
+# AR order of the wing fit's noise model at the 30 Hz ticks: 4 whitens the estimator's
+# rate error on seeds 1-3 (8 fits the noise no better and moves seed 3's (7) 10 % off)
+WING_NOISE_ORDER = 4
 
 
 def angle_maps(vehicle) -> dict[int, tuple]:
@@ -163,8 +166,14 @@ def fit_wing(sets, na=3, nb=2, nk=1, fit_rate_hz=5.0, resample="pick", maps: dic
     return m, models, report
 
 
-def fit_wing_oe(sets, vehicle, cr_max_percent: float | None = None, fixed_poles=None):
-    """(7) ``q_dA``, (8) ``p_dD`` by output error on Euler-rate sets (``wing_outputs="euler"``).
+def fit_wing_oe(sets, vehicle, cr_max_percent: float | None = None, fixed_poles=None,
+                noise_order: int = WING_NOISE_ORDER):
+    """(7) ``q_dA``, (8) ``p_dD`` by prediction error on Euler-rate sets (``wing_outputs="euler"``).
+
+    ``noise_order`` (default :data:`WING_NOISE_ORDER`, 4): AR order of the noise
+    model whitening the residual; 0 is plain output error, which the closed
+    loop biases (the estimator's rate and attitude errors are coloured and fed
+    back into dA, dD; docs/sysid.md).
 
     With ``cr_max_percent`` set (default off), a real pole whose Cramer-Rao
     bound exceeds it is taken as not identified by the data (P15035 (8)'s 0.912 nearly cancels its zero 0.9044):
@@ -176,7 +185,7 @@ def fit_wing_oe(sets, vehicle, cr_max_percent: float | None = None, fixed_poles=
     Returns (models, report) as :func:`mavpilot.sysid.wing_oe.fit_models`.
     """
     fixed = dict(fixed_poles or {})
-    models, report = wo.fit_models(sets, vehicle, fixed_poles=fixed)
+    models, report = wo.fit_models(sets, vehicle, fixed_poles=fixed, noise_order=noise_order)
     refit = {}
     for name, rep in report.items():
         if name in fixed:
@@ -192,7 +201,7 @@ def fit_wing_oe(sets, vehicle, cr_max_percent: float | None = None, fixed_poles=
                                    f"(> {cr_max_percent:g} %): fixed at the base file's")
     if refit:
         m2, r2 = wo.fit_models(sets, vehicle, fixed_poles={**fixed, **{k: v[0] for k, v in refit.items()}},
-                                 names=list(refit))
+                                 names=list(refit), noise_order=noise_order)
         for name, (_, why) in refit.items():
             r2[name]["refit_reason"] = why
             r2[name]["free_fit"] = {k: report[name][k] for k in ("poles", "poles_s", "dc_gain", "cr_poles_percent")}

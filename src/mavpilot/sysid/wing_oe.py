@@ -65,7 +65,8 @@ def to_discrete(fit: oe.OeFit, k_map: float, z_map: float, dt_s: float):
     return b[:3] / k_map, d3, dropped
 
 
-def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None) -> tuple[dict, dict]:
+def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
+               noise_order: int = 0) -> tuple[dict, dict]:
     """(models, report) of (7) ``q_dA`` and (8) ``p_dD`` from prepared Euler-rate segments.
 
     Parameters
@@ -82,6 +83,9 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None) ->
         Model name -> starting free poles (rad/s).
     names : sequence of str, optional
         Models to fit (default both).
+    noise_order : int
+        AR noise-model order of :func:`mavpilot.sysid.output_error.fit_rate_oe`
+        (0: output error; the pipeline's wing default is 4, a prediction-error fit).
 
     Returns
     -------
@@ -104,7 +108,8 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None) ->
         recs = [(s.u[:, inp], s.y[:, col]) for s in sets if np.std(s.u[:, inp]) > 1e-6]
         if not recs:
             continue
-        fit = oe.fit_rate_oe(recs, rate, n_free, [s_map] + extra, start_poles_s=start_poles.get(name))
+        fit = oe.fit_rate_oe(recs, rate, n_free, [s_map] + extra, start_poles_s=start_poles.get(name),
+                             noise_order=noise_order)
         num, den, dropped = to_discrete(fit, k_map, z_map, T)
         map_dc = k_map / (1.0 - z_map)
         poles_s = np.concatenate([fit.poles_s, np.asarray(extra, complex)])
@@ -115,7 +120,8 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None) ->
                         "fixed_poles_s": [float(np.real(p)) for p in extra],
                         "dc_gain": fit.dc_gain / map_dc, "cr_dc_percent": fit.cr_dc_percent,
                         "cr_poles_percent": fit.cr_poles_percent.tolist(), "sigma": fit.sigma,
-                        "dropped_b3": dropped, "records": len(recs), "method": "oe"}
+                        "dropped_b3": dropped, "records": len(recs), "method": "pem" if noise_order else "oe",
+                        "noise_ar": fit.noise_ar.tolist()}
     return models, report
 
 
