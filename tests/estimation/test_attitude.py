@@ -181,7 +181,9 @@ def test_roll_to_20_deg_and_back(sim_tools):
 def _turn(sim_tools, centrip):
     radius_m = 20.0**2 / (G * math.tan(math.radians(30.0)))
     sim = sim_tools.SensorSim(sim_tools.circle(radius_m, 20.0, 100.0), seed=7, imu_hz=30.0, airspeed=True)
-    est = sim_tools.make_estimator(EST_CENTRIP=centrip)
+    # the gravity reference (EST_TILT_AID 1 keeps it with a pitot); it also starts
+    # right in the turn, where the first attitude (no acceleration assumed) is 30 deg off
+    est = sim_tools.make_estimator(EST_CENTRIP=centrip, EST_TILT_AID=1.0)
     return sim.run(est, 60.0).arrays()
 
 

@@ -249,3 +249,38 @@ def test_accel_calibration_refuses_a_turning_vehicle_and_fails_a_moved_one(sim_t
     sim.run(est, 3.0, t0_s=4.5)
     assert len(results) == 1 and not results[0].ok and "moved" in results[0].text
     assert all(est._params[f"EST_ACC_OFS_{a}"] == 0.0 for a in "XYZ")
+
+
+def _sideslip_circle(sim_tools, speed_m_s=20.7, bank_deg=30.0, yaw_per_bank=0.38):
+    """Level circle whose nose lags the course by ``yaw_per_bank * bank`` (the wing plant's adverse yaw)."""
+    bank = math.radians(bank_deg)
+    base = sim_tools.circle(speed_m_s**2 / (9.80665 * math.tan(bank)), speed_m_s, 100.0)
+
+    def traj(t):
+        (r, p, y), pos = base(t)
+        return (r, p, y - yaw_per_bank * r), pos
+
+    return traj
+
+
+def _banked_loiter_errors(sim_tools, **params):
+    sim = sim_tools.SensorSim(_sideslip_circle(sim_tools), seed=31, imu_hz=30.0, airspeed=True)
+    est = sim_tools.make_estimator(**params)
+    log = sim.run(est, 120.0).arrays()
+    late = log["t_s"] > 20.0
+    att = np.degrees(np.abs(sim_tools.wrap(log["euler_est"] - log["euler_true"])[late]))
+    pos = np.linalg.norm((log["pos_est"] - log["pos_true"])[late, :2], axis=1)
+    return att.max(axis=0), pos.max(), est.health().gps_rejections
+
+
+def test_sideslipping_banked_loiter_holds_attitude_and_position(sim_tools):
+    # 30 deg bank, 11 deg of steady sideslip: the GPS-aided tilt splits the leaked
+    # acceleration into tilt and heading (EST_AID_YAW_W), so the magnetometer's
+    # tilt-to-heading coupling (inclination -65 deg) cannot run away.
+    att, pos, rej = _banked_loiter_errors(sim_tools)
+    assert np.all(att < [1.5, 2.5, 4.0]), att  # measured 0.7, 1.5, 2.4 deg
+    assert pos < 3.0 and rej == 0, (pos, rej)
+    # the former defaults: gravity + (Va, 0, 0) centripetal misses the sideslip term
+    att_old, pos_old, _ = _banked_loiter_errors(sim_tools, EST_TILT_AID=1.0)
+    assert att_old[1] > 3.0 * att[1], (att_old, att)  # 6.5 deg pitch, 13.6 deg yaw
+    assert pos_old > 100.0, pos_old  # GPS gated out: the estimate drifts off

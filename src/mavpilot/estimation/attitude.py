@@ -276,7 +276,8 @@ class AttitudeFilter:
         self.q = (nw * inv, nx * inv, ny * inv, nz * inv)
 
     def correct_tilt_ned(self, err_n_rad: float, err_e_rad: float,
-                         rate_n_rad_s: float = 0.0, rate_e_rad_s: float = 0.0) -> None:
+                         rate_n_rad_s: float = 0.0, rate_e_rad_s: float = 0.0,
+                         err_d_rad: float = 0.0) -> None:
         """Remove a known tilt error and tilt-rate (gyro bias) error, given about NED north/east.
 
         ``err`` is the small rotation of the estimate relative to the truth
@@ -285,11 +286,12 @@ class AttitudeFilter:
         ``rate`` is how fast it grows, the gyro bias error rotated to NED.
         The estimate is rotated by ``-err`` at once and ``R^T rate`` is
         added to the bias estimate (bounded by ``bias_max_rad_s``).
+        ``err_d_rad`` is a heading error (about NED down) removed the same way.
         """
-        en, ee = float(err_n_rad), float(err_e_rad)
+        en, ee, ed = float(err_n_rad), float(err_e_rad), float(err_d_rad)
         wn, we = float(rate_n_rad_s), float(rate_e_rad_s)
-        if not math.isfinite(en + ee + wn + we):
-            raise ValueError(f"correct_tilt_ned: non-finite input ({en}, {ee}, {wn}, {we})")
+        if not math.isfinite(en + ee + ed + wn + we):
+            raise ValueError(f"correct_tilt_ned: non-finite input ({en}, {ee}, {ed}, {wn}, {we})")
         w, x, y, z = self.q
         if wn != 0.0 or we != 0.0:
             # R^T (wn, we, 0) uses the first two rows of R.
@@ -305,11 +307,11 @@ class AttitudeFilter:
                  self.bias[2] + r02 * wn + r12 * we)
             self.bias = tuple(lim if v > lim else (-lim if v < -lim else v) for v in b)
         # q <- dq(-err) * q: a rotation about NED axes multiplies on the left.
-        dx, dy = -0.5 * en, -0.5 * ee
-        nw = w - dx * x - dy * y
-        nx = x + dx * w + dy * z
-        ny = y + dy * w - dx * z
-        nz = z + dx * y - dy * x
+        dx, dy, dz = -0.5 * en, -0.5 * ee, -0.5 * ed
+        nw = w - dx * x - dy * y - dz * z
+        nx = x + dx * w + dy * z - dz * y
+        ny = y + dy * w + dz * x - dx * z
+        nz = z + dz * w + dx * y - dy * x
         inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
         if nw < 0.0:
             inv = -inv

@@ -79,6 +79,8 @@ class Estimator(GpsFusion):
         a.bias_max_rad_s = math.radians(p["EST_BIAS_MAX"])
         self._centrip = p["EST_CENTRIP"] >= 0.5
         self._tilt_aid_mode = int(round(p["EST_TILT_AID"]))
+        self._aid_yaw_w = p["EST_AID_YAW_W"]
+        self._f_h_dead = GRAVITY_M_S2 * math.sin(math.radians(p["EST_TILT_SIG0"]))
         kp = p["EST_ATT_KP"]
         self._lost_scale = p["EST_ATT_KP_LOST"] / kp if kp > 0.0 else 0.0
         self.nav.set_noise(*self._nav_noise())
@@ -93,15 +95,20 @@ class Estimator(GpsFusion):
         self._wind_tau_s = p["EST_WIND_TAU"]
         self._acc_ofs = (p["EST_ACC_OFS_X"], p["EST_ACC_OFS_Y"], p["EST_ACC_OFS_Z"])
 
-    def _nav_noise(self) -> tuple[float, float, float, float]:
-        """Process noise of the nav filter: acceleration, vertical bias, horizontal bias and bias rate."""
+    def _nav_noise(self, f_h_m_s2: float = 0.0) -> tuple[float, float, float, float]:
+        """Process noise of the nav filter: acceleration, vertical bias, horizontal bias and bias rate.
+
+        ``f_h_m_s2`` is the horizontal specific force (NED), non-zero in a banked turn,
+        through which a heading error leaks into the horizontal bias as well.
+        """
         p = self._params
         q_b = p["EST_ABIAS_NSE"]
         if p["EST_TILT_AID"] < 0.5:
             return p["EST_ACC_NSE"], q_b, q_b, 0.0
         # The horizontal bias carries the tilt error as g * tilt, its rate the gyro bias error.
         g = GRAVITY_M_S2
-        return p["EST_ACC_NSE"], q_b, math.hypot(q_b, g * p["EST_TILT_NSE"]), g * p["EST_GBIAS_NSE"]
+        q_h = math.sqrt(q_b * q_b + (g * p["EST_TILT_NSE"]) ** 2 + (f_h_m_s2 * p["EST_YAW_NSE"]) ** 2)
+        return p["EST_ACC_NSE"], q_b, q_h, g * p["EST_GBIAS_NSE"]
 
     def _new_nav(self) -> NavFilter:
         p = self._params
@@ -127,7 +134,7 @@ class Estimator(GpsFusion):
         self._baro_m = math.nan
         self._t_us = -1
         self._r = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        self._fd_dt = 0.0  # integral of the NED down specific force since the last tilt correction
+        self._f_dt = (0.0, 0.0, 0.0)  # integral of the NED specific force since the last tilt correction
         self._fd_t = 0.0
         self._tilt_aided = False  # GPS-aided tilt has corrected the attitude (the bias is learnt)
         self._have_fix = False
@@ -205,7 +212,8 @@ class Estimator(GpsFusion):
         f_n = r[0] * fx + r[1] * fy + r[2] * fz
         f_e = r[3] * fx + r[4] * fy + r[5] * fz
         f_d = r[6] * fx + r[7] * fy + r[8] * fz
-        self._fd_dt += f_d * dt
+        sn, se, sd = self._f_dt
+        self._f_dt = (sn + f_n * dt, se + f_e * dt, sd + f_d * dt)
         self._fd_t += dt
         self.nav.predict(f_n, f_e, f_d + GRAVITY_M_S2, dt)
         self._baro_sample(sample.baro_alt_m, t)

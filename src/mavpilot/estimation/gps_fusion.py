@@ -77,6 +77,10 @@ class GpsFusion:
         self._last_fix_us = t
         self._dr_active = False
 
+        if self._aiding_tilt() and self._fd_t > 0.0:
+            # the horizontal specific force of this interval sets how much heading leaks (a turn)
+            sn, se, _ = self._f_dt
+            nav.set_noise(*self._nav_noise(math.hypot(sn, se) / self._fd_t))
         vel_fused = False
         if vel_ok:
             if nav.ne_test(1, vn, ve, r_vel) <= gate and nav.d_test(1, vd, r_vel) <= gate:
@@ -128,13 +132,36 @@ class GpsFusion:
         North/East, which the navigation filter has estimated as its bias.
         Unlike the gravity reference this holds while the vehicle
         accelerates: GPS velocity tells what the acceleration really was.
+        In a banked turn the horizontal force leaks a heading error as well;
+        ``EST_AID_YAW_W`` splits ``b`` between tilt and heading (docs/estimator.md).
         """
-        f_d = self._fd_dt / self._fd_t if self._fd_t > 0.0 else -GRAVITY_M_S2
-        self._fd_dt = self._fd_t = 0.0
+        n = self._fd_t
+        if n > 0.0:
+            f_n, f_e, f_d = (v / n for v in self._f_dt)
+        else:
+            f_n, f_e, f_d = 0.0, 0.0, -GRAVITY_M_S2
+        self._f_dt = (0.0, 0.0, 0.0)
+        self._fd_t = 0.0
         if f_d > -0.5 * GRAVITY_M_S2:  # no usable lever (free fall, inverted): leave it to the bias
             return
         b_n, b_e, c_n, c_e = self.nav.take_bias_ne()
-        self.att.correct_tilt_ned(-b_e / f_d, b_n / f_d, -c_e / f_d, c_n / f_d)
+        # b = H e with H = [[0, f_d, -f_e], [-f_d, 0, f_n]]: a heading error leaks through the
+        # horizontal specific force (a banked turn). Weighted minimum-norm split,
+        # e = W H^T (H W H^T)^-1 b, W = diag(1, 1, w): w = 0 is tilt only.
+        w = self._aid_yaw_w
+        f_h = math.hypot(f_n, f_e)
+        if f_h > 0.0:
+            # Less than a tilt error could fake (EST_TILT_SIG0 of g) says nothing about heading.
+            s = max(0.0, f_h - self._f_h_dead) / f_h
+            f_n, f_e = s * f_n, s * f_e
+        a00 = f_d * f_d + w * f_e * f_e
+        a11 = f_d * f_d + w * f_n * f_n
+        a01 = -w * f_e * f_n
+        det = a00 * a11 - a01 * a01
+        y_n = (a11 * b_n - a01 * b_e) / det
+        y_e = (a00 * b_e - a01 * b_n) / det
+        self.att.correct_tilt_ned(-f_d * y_e, f_d * y_n, -c_e / f_d, c_n / f_d,
+                                  w * (f_n * y_e - f_e * y_n))
         self._r = self.att.dcm()
         self._tilt_aided = True
 
