@@ -246,7 +246,8 @@ def test_bank_feed_forward_adds_to_c_h_in_position_modes_only_and_is_clipped():
     ahead = TrajectorySetpoint(0, pos_ned_m=np.array([5000.0, 0.0, -60.0]))  # on the nose: e_h = 0
     ff20 = AttitudeSetpoint(0, roll_rad=math.radians(20.0))
     law, params, sim = make("field")
-    assert params["EL_ROLL_FF"] == 0.0  # the vehicle file's default (see its [guidance])
+    assert params["EL_ROLL_FF"] == 1.0  # the vehicle file's default (see its [guidance])
+    params.set("EL_ROLL_FF", 0.0)
     fly(law, sim, 0.1, lambda t, s: ahead, att=ff20)
     assert law._phi_d == pytest.approx(0.0, abs=0.5)  # gain 0: C_h alone
     for gain, ff_deg, mode, want in ((1.0, 20.0, ARMED, 20.0), (1.0, 50.0, ARMED, 30.0),

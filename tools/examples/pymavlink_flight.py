@@ -120,6 +120,8 @@ def takeoff(m, alt_m: float = 10.0) -> None:
         if msg.result != MAV.MAV_RESULT_ACCEPTED:
             text = m.recv_match(type="STATUSTEXT", blocking=True, timeout=2)
             reason = text.text if text is not None else f"MAV_RESULT {msg.result}"
+            if "already flying" in reason:
+                break  # a re-sent take-off found the first one climbing after all
             continue
         try:  # accepted: like a ground station, re-send if it produced no climb
             wait_until(m, lambda msg: msg.get_type() == "GLOBAL_POSITION_INT" and
