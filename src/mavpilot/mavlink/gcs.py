@@ -87,8 +87,11 @@ class GcsInterface:
     # -- the tick ---------------------------------------------------------------
     def tick(self, t_us: int) -> None:
         """Read every link, answer, and send what is due: one datagram/write per peer per tick."""
-        with self.router.batch():
+        held = self.router.hold()  # not `with router.batch()`: its generator costs ~25 % of a tick
+        try:
             self._tick(t_us)
+        finally:
+            self.router.release(held)
 
     def _tick(self, t_us: int) -> None:
         self.router.poll(t_us, _MAX_BYTES_PER_LINK)

@@ -228,13 +228,21 @@ class Link:
         once per message. Order per peer is kept. Nested blocks flush at
         the outermost end.
         """
-        self._batching += 1
+        self.hold()
         try:
             yield self
         finally:
-            self._batching -= 1
-            if not self._batching:
-                self.flush()
+            self.release()
+
+    def hold(self) -> None:
+        """Start holding sent frames (what :meth:`batch` does; pairs with :meth:`release`)."""
+        self._batching += 1
+
+    def release(self) -> None:
+        """End one :meth:`hold`; the outermost release flushes."""
+        self._batching -= 1
+        if not self._batching:
+            self.flush()
 
     def flush(self) -> None:
         """Hand every peer's held frames to the transport now."""

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import logging
 from collections import defaultdict
-from contextlib import ExitStack, contextmanager
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable
 
@@ -250,10 +250,22 @@ class Router:
     @contextmanager
     def batch(self):
         """Every link holds what is sent in the block and flushes at its end (:meth:`Link.batch`)."""
-        with ExitStack() as stack:
-            for link in list(self._links.values()):
-                stack.enter_context(link.batch())
+        held = self.hold()
+        try:
             yield self
+        finally:
+            self.release(held)
+
+    def hold(self) -> list[Link]:
+        """:meth:`Link.hold` on every link; returns them for :meth:`release` (the per-tick form)."""
+        held = list(self._links.values())
+        for link in held:
+            link.hold()
+        return held
+
+    def release(self, held: list[Link]) -> None:
+        for link in held:
+            link.release()
 
     def send_link(self, link_id: int, msg: mavlink2.MAVLink_message) -> int:
         """Send to every peer of one link."""
