@@ -92,7 +92,7 @@ def arm(m) -> None:
 
 def calibrate_accel(m, level_only: bool = False) -> None:
     """Pre-flight accelerometer calibration, disarmed, level and still (MAVProxy ``accelcalsimple``
-    / ``level``): ACK IN_PROGRESS, a few seconds of averaging, then the result."""
+    / ``ahrstrim``): ACK IN_PROGRESS, a few seconds of averaging, then the result."""
     m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_PREFLIGHT_CALIBRATION,
                             0, 0, 0, 0, 0, 2 if level_only else 4, 0, 0)
 

@@ -10,7 +10,7 @@ absolute (what to store, not a correction of the stored ones):
 * ``SIMPLE`` (MAV_CMD_PREFLIGHT_CALIBRATION param5 = 4): x and y so the
   level mean reads 0, z so it reads -g, i.e. the corrected mean is
   (0, 0, -g) and ``|f| = g`` (ArduPilot ``simple_accel_cal``).
-* ``LEVEL`` (param5 = 2, QGC "Level Horizon", MAVProxy ``level``): the same
+* ``LEVEL`` (param5 = 2, QGC "Level Horizon", MAVProxy ``ahrstrim``): the same
   x and y, z kept. ArduPilot stores board level as an AHRS trim angle
   (``AHRS_TRIM_X/Y``) instead; here the x/y offsets do that job (at level a
   trim of ``b/g`` rad and an offset ``b`` are the same correction), see
