@@ -124,3 +124,40 @@ def test_open_loop_stops_outside_the_attitude_bound_and_without_a_state():
     s = _stage()                                                 # closed loop: no reset asked
     _run(s, 25, 0.0, 4.0)
     assert (st.SEV_INFO, "SYSID done") in s.messages and not s.pop_law_reset()
+
+
+def test_sum_and_difference_mix_inject_on_two_channels_with_signs_each_clipped():
+    s = _stage(SID_MIX=1, SID_CHAN=0, SID_CHAN2=1)
+    rows = _run(s, 25, 0.0, 3.5, trim=0.1)
+    t, u = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    assert s.messages[0] == (st.SEV_INFO, "SYSID start ch 0+1")
+    plus = (t > 0.6) & (t < 1.4)
+    assert np.allclose(u[plus, 0], 0.3) and np.allclose(u[plus, 1], 0.3)   # same sign: pitch dA
+    assert np.allclose(u[:, [2, 3]], 0.1)
+    assert rows[40][2] == (0, pytest.approx(0.2))                         # logged as (SID_CHAN, s)
+    s = _stage(SID_MIX=2, SID_CHAN=0, SID_CHAN2=1, SID_AMP=0.5)
+    rows = _run(s, 25, 0.0, 4.0, trim=0.8)
+    t, u = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    assert s.messages[0] == (st.SEV_INFO, "SYSID start ch 0-1")
+    plus, minus = (t > 0.6) & (t < 1.4), (t > 1.6) & (t < 2.4)
+    assert np.allclose(u[plus, 0], 1.0) and np.allclose(u[plus, 1], 0.3)    # +s clipped, -s not
+    assert np.allclose(u[minus, 0], 0.3) and np.allclose(u[minus, 1], 1.0)
+    assert (st.SEV_INFO, "SYSID done") in s.messages
+
+
+def test_mix_parameter_errors_are_announced_and_open_loop_holds_both_channels():
+    for sid, text in (({"SID_MIX": 1, "SID_CHAN2": 1}, "SID_CHAN2 != SID_CHAN"),
+                      ({"SID_MIX": 2, "SID_CHAN2": 9}, "SID_CHAN2 9 > last channel 3"),
+                      ({"SID_MIX": 2, "SID_CHAN": 4}, "SID_CHAN 4 > last channel 3")):
+        s = _stage(**sid)
+        rows = _run(s, 25, 0.0, 0.1)
+        assert text in s.messages[0][1] and all(r[2] is None for r in rows), s.messages
+    assert excitation.mix_from_params(ParamStore(excitation.param_defs()), 4) == ((0, 1.0),)  # default
+    with pytest.raises(ValueError, match="SID_MIX = 3"):
+        excitation.mix_from_params({"SID_CHAN": 0, "SID_CHAN2": 1, "SID_MIX": 3}, 4)
+    s = _stage(SID_MIX=2, SID_CHAN=1, SID_CHAN2=3, SID_OPEN=1, SID_LEAD_S=1.0)
+    rows = _run_open(s, 0.0, 2.0, lambda t: 0.1 if t < 1.0 else 0.9, _state())
+    u = np.array([r[1] for r in rows])
+    assert s.messages[0] == (st.SEV_INFO, "SYSID start ch 1-3 open loop")
+    assert u[60, 1] == pytest.approx(0.3) and u[60, 3] == pytest.approx(-0.1)  # trim +- s, law ignored
+    assert u[60, 0] == pytest.approx(0.9)                                   # not in the mix: closed loop

@@ -6,6 +6,10 @@ Start SITL (``mavpilot sitl --vehicle heli``), take off and hold (e.g.
 
     python tools/examples/sysid_flight.py --channels 0 1 2 3 --amp 0.1 0.1 0.05 0.08
     python tools/examples/sysid_flight.py --vehicle wing --channels 0 1 --amp 0.1 --f0 0.1 --sweep-s 90
+    python tools/examples/sysid_flight.py --vehicle wing --channels 0 0 --mix 1 2 --amp 0.1 --f0 0.1
+
+(the last: a pure pitch sweep, both elevons together, then a pure roll sweep,
+opposite signs: ``SID_MIX`` 1 and 2 with ``SID_CHAN2`` = ``--chan2``, default 1).
 
 For each channel: set the ``SID_*`` parameters (PARAM_SET), switch to
 SYSTEMID (helicopter 25, wing 9: pymavlink's plane mode map does not list 9,
@@ -74,6 +78,9 @@ def main(argv=None) -> int:
     p.add_argument("--vehicle", choices=sorted(MODES), default="heli")
     p.add_argument("--channels", type=int, nargs="+", default=[0, 1, 2, 3])
     p.add_argument("--amp", type=float, nargs="+", default=[0.05], help="one, or one per channel")
+    p.add_argument("--mix", type=int, nargs="+", default=[0], choices=(0, 1, 2),
+                   help="SID_MIX, one or one per channel: 0 the channel alone, 1 sum, 2 difference with --chan2")
+    p.add_argument("--chan2", type=int, default=1, help="SID_CHAN2: the mix's second channel")
     p.add_argument("--type", type=int, default=2, help="SID_TYPE: 0 sweep, 1 doublet, 2 both")
     p.add_argument("--f0", type=float, default=0.2)
     p.add_argument("--f1", type=float, default=2.0)
@@ -90,15 +97,18 @@ def main(argv=None) -> int:
     amps = args.amp * len(args.channels) if len(args.amp) == 1 else args.amp
     if len(amps) != len(args.channels):
         p.error("--amp takes one value or one per channel")
+    mixes = args.mix * len(args.channels) if len(args.mix) == 1 else args.mix
+    if len(mixes) != len(args.channels):
+        p.error("--mix takes one value or one per channel")
     sid = {"SID_TYPE": args.type, "SID_F0_HZ": args.f0, "SID_F1_HZ": args.f1, "SID_T_S": args.sweep_s,
            "SID_LEAD_S": args.lead_s, "SID_OPEN": args.open, "SID_OPEN_MSK": args.open_mask,
-           "SID_OPEN_DEG": args.open_deg}
+           "SID_OPEN_DEG": args.open_deg, "SID_CHAN2": args.chan2}
     m = mavutil.mavlink_connection(args.connect, source_system=255)
     m.wait_heartbeat(timeout=30)
     sysid, hold = MODES[args.vehicle]
     try:
-        for ch, amp in zip(args.channels, amps):
-            run_channel(m, sysid, hold, ch, amp, sid, args.timeout)
+        for ch, amp, mix in zip(args.channels, amps, mixes):
+            run_channel(m, sysid, hold, ch, amp, {**sid, "SID_MIX": mix}, args.timeout)
             time.sleep(args.rest_s)
     except RuntimeError as exc:
         print(f"sysid_flight: {exc}", file=sys.stderr)

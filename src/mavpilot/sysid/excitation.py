@@ -4,7 +4,8 @@ Both are pure functions of the time since the injection started (simulation
 time, seconds), so the value does not depend on how often they are called,
 and a repeated or skipped tick changes nothing. Outside ``[0, duration_s)``
 the value is 0. A mode (SYSTEMID) adds ``value(t)`` to one actuator channel
-around its trim; :func:`from_params` builds the signal from the ``SID_*``
+around its trim (or, ``SID_MIX``, to two channels with the same or opposite
+signs: an elevon wing's pitch or roll axis); :func:`from_params` builds the signal from the ``SID_*``
 parameters that :func:`param_defs` declares.
 
 Sweep (seed 4.1.1, equation (4.1)); the seed's formula lost its symbols in
@@ -43,6 +44,7 @@ from dataclasses import dataclass
 from mavpilot.params import ParamDef
 
 SWEEP, DOUBLET, SWEEP_DOUBLET = 0, 1, 2
+MIX_SINGLE, MIX_SUM, MIX_DIFF = 0, 1, 2
 _C1 = 4.0
 _C2 = 1.0 / (math.exp(_C1) - 1.0)
 
@@ -198,6 +200,11 @@ def param_defs() -> list[ParamDef]:
     """The ``SID_*`` parameters of the system-identification mode."""
     return [
         ParamDef("SID_CHAN", 0, 0, 31, "", "actuator channel index to excite (vehicle file order)"),
+        ParamDef("SID_MIX", MIX_SINGLE, 0, 2, "",
+                 "what is excited: 0 SID_CHAN alone; 1 sum, +s on SID_CHAN and on SID_CHAN2; "
+                 "2 difference, +s on SID_CHAN and -s on SID_CHAN2 (elevon wing, CHAN 0 CHAN2 1: "
+                 "1 = pitch dA = s, 2 = roll dD = 2 s; helicopter: 0)"),
+        ParamDef("SID_CHAN2", 1, 0, 31, "", "second actuator channel of SID_MIX 1 or 2"),
         ParamDef("SID_TYPE", SWEEP, 0, 2, "", "0 sweep, 1 doublet, 2 sweep then doublet"),
         ParamDef("SID_AMP", 0.05, 0.0, 1.0, "", "amplitude, normalised actuator units"),
         ParamDef("SID_F0_HZ", 0.2, 0.01, 10.0, "Hz", "sweep start frequency (long periods)"),
@@ -228,3 +235,25 @@ def from_params(params) -> Sweep | Doublet | Sequence:
     if kind == SWEEP_DOUBLET:
         return Sequence((sweep, dbl))
     raise ValueError(f"SID_TYPE = {params['SID_TYPE']} is not 0 (sweep), 1 (doublet) or 2 (both)")
+
+
+def mix_from_params(params, n_channels: int) -> tuple[tuple[int, float], ...]:
+    """((channel, sign), ...) the signal is added to, from ``SID_CHAN``, ``SID_MIX``, ``SID_CHAN2``.
+
+    Raises ValueError naming the parameter when a channel is past ``n_channels - 1``,
+    ``SID_MIX`` is not 0/1/2, or the two channels of a mix are the same.
+    """
+    ch = int(round(params["SID_CHAN"]))
+    if not 0 <= ch < n_channels:
+        raise ValueError(f"SID_CHAN {ch} > last channel {n_channels - 1}")
+    mix = int(round(params["SID_MIX"]))
+    if mix == MIX_SINGLE:
+        return ((ch, 1.0),)
+    if mix not in (MIX_SUM, MIX_DIFF):
+        raise ValueError(f"SID_MIX = {params['SID_MIX']} is not 0 (single), 1 (sum) or 2 (difference)")
+    ch2 = int(round(params["SID_CHAN2"]))
+    if not 0 <= ch2 < n_channels:
+        raise ValueError(f"SID_CHAN2 {ch2} > last channel {n_channels - 1}")
+    if ch2 == ch:
+        raise ValueError(f"SID_MIX {mix} needs SID_CHAN2 != SID_CHAN (both {ch})")
+    return ((ch, 1.0), (ch2, 1.0 if mix == MIX_SUM else -1.0))

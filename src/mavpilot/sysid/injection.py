@@ -16,15 +16,21 @@ from mavpilot.topics import ActuatorControls, VehicleState
 
 
 class ExcitationStage:
-    """SYSTEMID's injection: the ``SID_*`` signal on one actuator, after the law.
+    """SYSTEMID's injection: the ``SID_*`` signal on one actuator (or a mix of two), after the law.
 
     The signal (:func:`mavpilot.sysid.excitation.from_params`) starts at
     the tick the mode is entered (t = 0 of the signal; its lead-in is the
     rest before it), and is read from the parameters at that moment, so a
     script sets ``SID_*`` and then changes mode. Leaving the mode, a
     failsafe, or disarming stops it. When the signal ends the mode keeps
-    holding with nothing added. Announced as STATUSTEXT ``SYSID start ch N``,
-    ``SYSID done`` (or ``SYSID stopped: why``).
+    holding with nothing added. Announced as STATUSTEXT ``SYSID start ch N``
+    (``ch N+M`` / ``ch N-M`` for a mix), ``SYSID done`` (or ``SYSID stopped: why``).
+
+    ``SID_MIX`` (ArduCopter's ``SID_AXIS`` in spirit) picks what is excited:
+    0 ``SID_CHAN`` alone, 1 the sum (+s on ``SID_CHAN`` and ``SID_CHAN2``),
+    2 the difference (+s, -s); on the elevon wing 1 is a pure pitch (dA)
+    and 2 a pure roll (dD) input. Each channel is clipped to its limits; the
+    logged injection is (``SID_CHAN``, s).
 
     ``SID_OPEN 1`` opens the loop on the injected channel (and the
     ``SID_OPEN_MSK`` channels) after the first lead-in: they send their trim
@@ -51,6 +57,7 @@ class ExcitationStage:
         self.lo, self.hi = np.asarray(lo, float), np.asarray(hi, float)
         self.signal = None
         self.channel = -1
+        self.mix: tuple[tuple[int, float], ...] = ()  # (channel, sign) the signal is added to
         self._t0_us = 0
         self._entry: int | None = None  # mode entry that started (or refused) the run
         self._open: np.ndarray | None = None  # channels held at trim (SID_OPEN), else None
@@ -106,9 +113,9 @@ class ExcitationStage:
                     return self._trim_controls(controls, c), None
                 c = self._trim_controls(controls, c).controls
         v = float(self.signal.value(t_s))
-        ch = self.channel
-        c[ch] = min(max(c[ch] + v, self.lo[ch]), self.hi[ch])
-        return ActuatorControls(controls.timestamp_us, c, controls.armed), (ch, v)
+        for ch, sign in self.mix:
+            c[ch] = min(max(c[ch] + sign * v, self.lo[ch]), self.hi[ch])
+        return ActuatorControls(controls.timestamp_us, c, controls.armed), (self.channel, v)
 
     def _trim_controls(self, controls: ActuatorControls, c: np.ndarray) -> ActuatorControls:
         """``controls`` with the open-loop channels at their trim (unchanged when closed loop)."""
@@ -129,11 +136,8 @@ class ExcitationStage:
         return ""
 
     def _start(self, t_us: int, state: VehicleState | None = None) -> None:
-        ch = int(round(self.params["SID_CHAN"]))
-        if ch >= self.lo.size:
-            self.messages.append((SEV_WARNING, f"SYSID: SID_CHAN {ch} > last channel {self.lo.size - 1}"))
-            return
         try:
+            mix = excitation.mix_from_params(self.params, self.lo.size)
             signal = excitation.from_params(self.params)
         except ValueError as exc:
             self.messages.append((SEV_WARNING, f"SYSID: {exc}"))
@@ -143,13 +147,16 @@ class ExcitationStage:
             if state is None:
                 self.messages.append((SEV_WARNING, "SYSID: SID_OPEN needs the attitude (no state given)"))
                 return
-            mask = int(round(self.params["SID_OPEN_MSK"])) | (1 << ch)
+            mask = int(round(self.params["SID_OPEN_MSK"]))
+            for ch, _ in mix:
+                mask |= 1 << ch
             self._open = np.array([bool(mask >> k & 1) for k in range(self.lo.size)])
             self._lead_s = float(getattr(signal.parts[0] if hasattr(signal, "parts") else signal, "lead_s", 0.0))
             self._trim_sum, self._trim_n = np.zeros(self.lo.size), 0
             self._bound_deg = float(self.params["SID_OPEN_DEG"])
-        self.signal, self.channel, self._t0_us = signal, ch, int(t_us)
-        self.messages.append((SEV_INFO, f"SYSID start ch {ch}" + (" open loop" if self._open is not None else "")))
+        self.signal, self.mix, self.channel, self._t0_us = signal, mix, mix[0][0], int(t_us)
+        chans = str(mix[0][0]) + "".join(("+" if sign > 0 else "-") + str(ch) for ch, sign in mix[1:])
+        self.messages.append((SEV_INFO, f"SYSID start ch {chans}" + (" open loop" if self._open is not None else "")))
 
     def _stop(self, severity: int, text: str) -> None:
         self.signal = None

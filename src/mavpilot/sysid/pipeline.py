@@ -92,6 +92,16 @@ def wing_transform(vehicle):
     return tf
 
 
+def wing_axis(u_deg: np.ndarray) -> str:
+    """Which wing input a segment excites: ``"dA"``, ``"dD"`` or ``"both"`` (one elevon).
+
+    ``u_deg`` (N, 2) is dA, dD. One elevon gives std(dD) = 2 std(dA); a ``SID_MIX``
+    sum or difference makes one of them dominate (the other is the loops' response).
+    """
+    sa, sd = np.std(u_deg[:, 0]), 0.5 * np.std(u_deg[:, 1])
+    return "dA" if sa > 2.0 * sd else "dD" if sd > 2.0 * sa else "both"
+
+
 def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: float = 10.0,
              wing_outputs: str = "rates"):
     """Preprocessed segments of ``kinds`` (list of SegmentData) for the vehicle's channels.
@@ -278,8 +288,10 @@ def validate(data, vehicle, plots_dir=None, wing_outputs: str = "rates") -> list
             names = list(WING_OUT)
         rep = {"segment": d.segment.as_dict(), "outputs": va.report(names, y, ysim, yone)}
         # the output the excited channel drives (others respond weakly; their fit % means little)
-        primary = {"d_lat": "p", "d_lon": "q", "d_ped": "r", "d_col": "w",
-                   "elevon_left": "q", "elevon_right": "q"}.get(d.segment.channel_name)
+        primary = {"d_lat": "p", "d_lon": "q", "d_ped": "r", "d_col": "w"}.get(d.segment.channel_name)
+        if vehicle.kind != "helicopter":
+            rep["input_axis"] = wing_axis(d.u)
+            primary = "p" if rep["input_axis"] == "dD" else "q"
         if wing_outputs == "euler" and primary == "q":
             primary = "theta_dot"
         if primary in rep["outputs"]:
