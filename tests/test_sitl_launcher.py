@@ -3,6 +3,8 @@
 import argparse
 import sys
 
+import pytest
+
 from mavpilot import sitl_launcher as L
 
 
@@ -50,3 +52,31 @@ def test_a_killed_child_is_named_with_its_signal(capsys):
                       echo=False)
     assert L.supervise([victim], settle_s=0.2) == 1
     assert "was killed by SIGKILL" in capsys.readouterr().err
+
+
+def test_one_vehicle_is_pinned_to_one_allowed_cpu_offset_by_instance():
+    import os
+    import subprocess
+    import sys
+
+    from mavpilot.cli import CliError
+    from mavpilot.sitl_launcher import choose_cpu, pin
+
+    allowed = sorted(os.sched_getaffinity(0))
+    assert choose_cpu("auto", 0) == allowed[-1]
+    assert choose_cpu("auto", 1) == allowed[-2 % len(allowed)]
+    assert choose_cpu("none", 0) is None
+    assert choose_cpu(str(allowed[0]), 5) == allowed[0]
+    with pytest.raises(CliError, match="not one of"):
+        choose_cpu("4096", 0)
+    with pytest.raises(CliError, match="auto, none or a CPU number"):
+        choose_cpu("fast", 0)
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        assert pin(allowed[0], [child.pid]) == allowed[0]
+        assert os.sched_getaffinity(child.pid) == {allowed[0]}
+        assert pin(None, [child.pid]) is None
+    finally:
+        child.kill()
+        child.wait()
+    assert pin(allowed[0], [child.pid]) is None  # the process is gone: reported, not raised

@@ -13,9 +13,9 @@
    autopilot (with one ground-station link) stepped in *one* process over a
    socketpair give the compute per step with no process switch; two
    processes bouncing a HIL-sized frame over loopback TCP give the cost of
-   the two switches a lockstep step needs. On a virtual machine whose idle
-   vCPUs halt, that round trip (and the cold caches after each switch) is
-   a large, fixed part of every step.
+   the two switches a lockstep step needs, across CPUs and on one CPU. On
+   a virtual machine whose idle vCPUs halt the cross-CPU round trip costs
+   more than a step's work, hence ``mavpilot sitl --cpu``.
 3. At 1x, send ``--commands`` COMMAND_LONGs (REQUEST_MESSAGE for
    AUTOPILOT_VERSION, which every autopilot answers) and print the
    command-to-ACK latency percentiles in wall milliseconds.
@@ -151,13 +151,18 @@ def compute_per_step(vehicle: str, steps: int = 3000) -> float:
         gcs.close()
 
 
-def switch_round_trip_us(n: int = 5000) -> float:
-    """Median wall us of a 120-byte / 60-byte exchange between two processes over loopback TCP."""
+def switch_round_trip_us(n: int = 5000, one_cpu: bool = False) -> float:
+    """Median wall us of a 120-byte / 60-byte exchange between two processes over loopback TCP
+    (``one_cpu``: both pinned to one CPU, as ``mavpilot sitl`` pins a vehicle's two processes)."""
     import socket
 
     ls = socket.socket()
     ls.bind(("127.0.0.1", 0))
     ls.listen(1)
+    cpu = max(os.sched_getaffinity(0))
+    old = os.sched_getaffinity(0)
+    if one_cpu:
+        os.sched_setaffinity(0, {cpu})
     pid = os.fork()
     if pid == 0:  # the echoing peer: no work, just the exchange
         try:
@@ -179,6 +184,7 @@ def switch_round_trip_us(n: int = 5000) -> float:
     os.waitpid(pid, 0)
     s.close()
     ls.close()
+    os.sched_setaffinity(0, old)
     return statistics.median(times) * 1e6
 
 
@@ -229,10 +235,13 @@ def main(argv=None) -> int:
               f"CPU us/step (median): {cpu_txt}")
     print("\nwhere a lockstep step goes (CPU us per step; median of --runs)")
     rt = statistics.median(switch_round_trip_us() for _ in range(args.runs))
+    rt1 = statistics.median(switch_round_trip_us(one_cpu=True) for _ in range(args.runs))
+    print(f"  two-process round trip with no work: {rt:.0f} us across CPUs, {rt1:.0f} us on one CPU "
+          f"(mavpilot sitl pins a vehicle's plant and autopilot to one: --cpu)")
     for vehicle in args.vehicles.split(","):
         c = statistics.median(compute_per_step(vehicle) for _ in range(args.runs))
         print(f"  {vehicle:7s} compute in one process {c:6.0f} us (= {STEP_S[vehicle] * 1e6 / c:5.1f}x with free "
-              f"switches); two-process round trip with no work {rt:5.0f} us")
+              f"switches)")
     if args.commands <= 0:
         return 0
     print("\ncommand-to-ACK latency at 1x (wall ms)")

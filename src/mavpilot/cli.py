@@ -93,6 +93,9 @@ def _add_sitl(sub) -> None:
     p.add_argument("--sim-pty", action="store_true",
                    help="run the simulator link over a pseudo-terminal at 921600 baud (as a board's serial HIL "
                         "link) instead of TCP; one vehicle only")
+    p.add_argument("--cpu", default="auto", metavar="auto|none|N",
+                   help="one vehicle: pin the plant and the autopilot to one CPU (lockstep runs one at a time; "
+                        "auto = the last allowed CPU, offset by the instance; none = let the scheduler place them)")
     p.add_argument("--verbose", "-v", action="store_true", help="echo both processes' logs")
     p.set_defaults(func=_handler("mavpilot.sitl_launcher:main"))
 

@@ -22,6 +22,13 @@ SIGKILLed child says nothing, so its signal is the reason) and exits with
 that child's code, or 1 for a killed one. Ctrl-C / SIGTERM stop both (by
 PID) and exit 0.
 
+One vehicle's plant and autopilot are pinned to one CPU (``--cpu``, by
+default the last allowed CPU, offset by the instance): in lockstep exactly
+one of them runs at a time, and handing each step across CPUs costs two
+cross-CPU wake-ups, which on a virtual machine whose idle vCPUs halt cost
+more than the step's own work (tools/bench_sitl.py prints both). A team
+is not pinned: its hosts run in parallel.
+
 ``--sim-pty`` runs the simulator link over a pseudo-terminal pair at
 921600 baud (the plant's ``--pty``, the autopilot's ``--sim serial:``),
 the path a flight board's serial HIL link takes.
@@ -134,6 +141,7 @@ SIM_PTY_BAUD = 921600
 
 def _main_single(args) -> int:
     ports = instance_ports(args.instance, args.out, default_outs=not args.no_default_outs)
+    cpu = choose_cpu(getattr(args, "cpu", "auto"), args.instance)
     p_argv, sim, workdir = plant_argv(args, args.instance, ports.sim_port), None, None
     if getattr(args, "sim_pty", False):
         # The plant creates the pty and links its board end here; the autopilot opens it.
@@ -145,9 +153,11 @@ def _main_single(args) -> int:
     time.sleep(0.3)  # let the plant bind before the autopilot connects (it retries anyway)
     ap = _Child("autopilot", autopilot_argv(args, args.instance, ports, sim), echo=args.verbose)
     children = [plant, ap]
+    cpu = pin(cpu, [plant.proc.pid, ap.proc.pid])
     print(f"mavpilot sitl: {args.vehicle} instance {args.instance} (sysid {args.sysid}), "
           f"speedup {args.speedup:g}, seed {args.seed}", flush=True)
-    print(f"  plant pid {plant.proc.pid}, autopilot pid {ap.proc.pid}", flush=True)
+    print(f"  plant pid {plant.proc.pid}, autopilot pid {ap.proc.pid}"
+          + (f", both on CPU {cpu}" if cpu is not None else ""), flush=True)
     print(f"  ground stations: udp 127.0.0.1:{GCS_UDP_PORT} (QGroundControl, MAVProxy "
           f"--master=udpin:0.0.0.0:{GCS_UDP_PORT}), udp 127.0.0.1:{API_UDP_PORT_BASE + args.instance} "
           f"(MAVSDK udpin://0.0.0.0:{API_UDP_PORT_BASE + args.instance}), "
@@ -161,6 +171,37 @@ def _main_single(args) -> int:
             for f in workdir.iterdir():
                 f.unlink()
             workdir.rmdir()
+
+
+def choose_cpu(choice: str, instance: int) -> int | None:
+    """The CPU for one vehicle's plant and autopilot: ``choice`` "auto", "none" or a CPU number."""
+    if choice == "none" or not hasattr(os, "sched_setaffinity"):
+        return None
+    allowed = sorted(os.sched_getaffinity(0))
+    if choice == "auto":
+        return allowed[-1 - instance % len(allowed)]
+    from mavpilot.cli import CliError
+
+    try:
+        cpu = int(choice)
+    except ValueError:
+        raise CliError(f"--cpu must be auto, none or a CPU number, got {choice!r}") from None
+    if cpu not in allowed:
+        raise CliError(f"--cpu {cpu}: not one of this process's CPUs {allowed}")
+    return cpu
+
+
+def pin(cpu: int | None, pids: list[int]) -> int | None:
+    """Pin ``pids`` to ``cpu``; returns it, or None when not pinned (asked not to, or refused)."""
+    if cpu is None:
+        return None
+    try:
+        for pid in pids:
+            os.sched_setaffinity(pid, {cpu})
+    except OSError as exc:  # e.g. a container that forbids it: run unpinned
+        print(f"mavpilot sitl: could not pin to CPU {cpu} ({exc}); running unpinned", file=sys.stderr)
+        return None
+    return cpu
 
 
 def _describe_exit(rc: int) -> str:
