@@ -32,7 +32,8 @@ import numpy as np
 from mavpilot.commander import status as st
 from mavpilot.commander.status import CommanderStatus, NavMode, NavStatus
 from mavpilot.navigation.geodesy import GeoOrigin
-from mavpilot.navigation.guidance import HeliFlyer, WingFlyer, param_defs
+from mavpilot.navigation.guidance import HeliFlyer, param_defs
+from mavpilot.navigation.wing_guidance import WingFlyer
 from mavpilot.navigation.mission import Mission
 from mavpilot.navigation.mission_exec import Climber, Lander, MissionExecutor, Returner
 from mavpilot.params import ParamStore
