@@ -115,7 +115,8 @@ def test_heli_mavsdk_full_flight(flight):
     truth.wait(lambda: mis.is_mission_finished(), 120.0, "MAVSDK mission finished")
     prog = mis.mission_progress()
     assert (prog.current, prog.total) == (3, 3)
-    assert truth.reached[-3:] == [0, 1, 2]
+    # The listener is a second client on its own port: give it the tick MAVSDK may be ahead by.
+    truth.wait(lambda: truth.reached[-3:] == [0, 1, 2], 2.0, "MISSION_ITEM_REACHED 0, 1, 2 on the listener")
     for n, e in corners:
         assert truth.min_dist_h((n, e), start_idx) < 2.5, f"mission corner {(n, e)} not flown"
     assert abs(truth.height_m - 12.0) < 1.5
@@ -156,7 +157,8 @@ def test_wing_mavsdk_mission(flight):
     truth.wait(lambda: mis.is_mission_finished(), 200.0, "MAVSDK mission finished")
     prog = mis.mission_progress()
     assert (prog.current, prog.total) == (3, 3)
-    assert truth.reached[-3:] == [0, 1, 2]
+    # The listener is a second client on its own port: give it the tick MAVSDK may be ahead by.
+    truth.wait(lambda: truth.reached[-3:] == [0, 1, 2], 2.0, "MISSION_ITEM_REACHED 0, 1, 2 on the listener")
     # Straight in to the first corner: within its acceptance radius. The wing
     # turns wide (~150 m radius), so later corners are passed "along track".
     assert truth.min_dist_h(corners[0], start_idx) < 35.0
