@@ -149,24 +149,28 @@ def _main_single(args) -> int:
         link = workdir / "board"
         p_argv += ["--pty", str(link)]
         sim = f"serial:{link}:{SIM_PTY_BAUD}"
-    plant = _Child("plant", p_argv, echo=args.verbose)
-    time.sleep(0.3)  # let the plant bind before the autopilot connects (it retries anyway)
-    ap = _Child("autopilot", autopilot_argv(args, args.instance, ports, sim), echo=args.verbose)
-    children = [plant, ap]
-    cpu = pin(cpu, [plant.proc.pid, ap.proc.pid])
-    print(f"mavpilot sitl: {args.vehicle} instance {args.instance} (sysid {args.sysid}), "
-          f"speedup {args.speedup:g}, seed {args.seed}", flush=True)
-    print(f"  plant pid {plant.proc.pid}, autopilot pid {ap.proc.pid}"
-          + (f", both on CPU {cpu}" if cpu is not None else ""), flush=True)
-    print(f"  ground stations: udp 127.0.0.1:{GCS_UDP_PORT} (QGroundControl, MAVProxy "
-          f"--master=udpin:0.0.0.0:{GCS_UDP_PORT}), udp 127.0.0.1:{API_UDP_PORT_BASE + args.instance} "
-          f"(MAVSDK udpin://0.0.0.0:{API_UDP_PORT_BASE + args.instance}), "
-          f"tcp 127.0.0.1:{ports.tcp_port}", flush=True)
-    if sim:
-        print(f"  simulator link: {sim} (pseudo-terminal)", flush=True)
-    try:
+    children: list[_Child] = []
+    try:  # whatever stops start-up (Ctrl-C in it, an error) stops the children already started
+        plant = _Child("plant", p_argv, echo=args.verbose)
+        children.append(plant)
+        time.sleep(0.3)  # let the plant bind before the autopilot connects (it retries anyway)
+        ap = _Child("autopilot", autopilot_argv(args, args.instance, ports, sim), echo=args.verbose)
+        children.append(ap)
+        cpu = pin(cpu, [plant.proc.pid, ap.proc.pid])
+        print(f"mavpilot sitl: {args.vehicle} instance {args.instance} (sysid {args.sysid}), "
+              f"speedup {args.speedup:g}, seed {args.seed}", flush=True)
+        print(f"  plant pid {plant.proc.pid}, autopilot pid {ap.proc.pid}"
+              + (f", both on CPU {cpu}" if cpu is not None else ""), flush=True)
+        print(f"  ground stations: udp 127.0.0.1:{GCS_UDP_PORT} (QGroundControl, MAVProxy "
+              f"--master=udpin:0.0.0.0:{GCS_UDP_PORT}), udp 127.0.0.1:{API_UDP_PORT_BASE + args.instance} "
+              f"(MAVSDK udpin://0.0.0.0:{API_UDP_PORT_BASE + args.instance}), "
+              f"tcp 127.0.0.1:{ports.tcp_port}", flush=True)
+        if sim:
+            print(f"  simulator link: {sim} (pseudo-terminal)", flush=True)
         return supervise(children)
     finally:
+        for c in children:
+            c.stop()
         if workdir is not None:
             for f in workdir.iterdir():
                 f.unlink()
@@ -295,38 +299,41 @@ def _main_team(args) -> int:
                                       "port_base": SIM_PORT_BASE + base}))
     argv = plant_argv(args, 0, SIM_PORT_BASE + base)
     argv = argv[:3] + ["--team", str(plant_spec)] + argv[3:]
-    children = [_Child("plant", argv, echo=args.verbose)]
-    time.sleep(0.3)
-    for h, idx in enumerate(split_hosts(n, n_hosts)):
-        spec = {"members": [dict(members[i].to_dict(), sim=f"tcp:127.0.0.1:{SIM_PORT_BASE + base + i}",
-                                 outs=_member_outs(args, base + i)) for i in idx],
-                "params": args.params, "tlog_dir": args.tlog_dir, "signing_key": args.signing_key,
-                "flight_log_dir": getattr(args, "flight_log", None)}
-        path = workdir / f"host{h + 1}.json"
-        path.write_text(json.dumps(spec))
-        ids = f"{idx[0] + 1}" if len(idx) == 1 else f"{idx[0] + 1}-{idx[-1] + 1}"
-        children.append(_Child(f"autopilot host {h + 1} (sysids {ids})",
-                               [sys.executable, "-m", "mavpilot.autopilot_host", "--spec", str(path)],
-                               echo=args.verbose))
-    kinds = ", ".join(f"{sum(m.vehicle == v for m in members)} {v}" for v in dict.fromkeys(m.vehicle for m in members))
-    print(f"mavpilot sitl: team of {n} ({kinds}), sysids 1..{n}, instances {base}..{base + n - 1}, "
-          f"speedup {args.speedup:g}, seed {args.seed} (+ index per vehicle)", flush=True)
-    print(f"  plant pid {children[0].proc.pid}; autopilot hosts: "
-          + ", ".join(f"{c.name} pid {c.proc.pid}" for c in children[1:]), flush=True)
-    shared = ", ".join(_member_outs(args, base)[1 + 2 * (not args.no_default_outs):]
-                       + ([f"udp 127.0.0.1:{GCS_UDP_PORT}"] if not args.no_default_outs else []))
-    api = "" if args.no_default_outs else f", MAVSDK udp {API_UDP_PORT_BASE + base}+i"
-    print(f"  ground stations: {shared or 'none'} carries every vehicle; per vehicle i (sysid i+1): "
-          f"tcp 127.0.0.1:{TCP_PORT_BASE + 10 * base}+10i{api}, simulator tcp {SIM_PORT_BASE + base}+i", flush=True)
-    for m in members[:10]:
-        inst = base + m.index
-        print(f"    sysid {m.sysid:3d} {m.vehicle:7s} tcp:{TCP_PORT_BASE + 10 * inst} "
-              f"home {m.home.lat_deg:.7f},{m.home.lon_deg:.7f}", flush=True)
-    if n > 10:
-        print(f"    ... and {n - 10} more", flush=True)
-    try:
+    children: list[_Child] = []
+    try:  # whatever stops start-up (Ctrl-C in it, an error) stops the children already started
+        children.append(_Child("plant", argv, echo=args.verbose))
+        time.sleep(0.3)
+        for h, idx in enumerate(split_hosts(n, n_hosts)):
+            spec = {"members": [dict(members[i].to_dict(), sim=f"tcp:127.0.0.1:{SIM_PORT_BASE + base + i}",
+                                     outs=_member_outs(args, base + i)) for i in idx],
+                    "params": args.params, "tlog_dir": args.tlog_dir, "signing_key": args.signing_key,
+                    "flight_log_dir": getattr(args, "flight_log", None)}
+            path = workdir / f"host{h + 1}.json"
+            path.write_text(json.dumps(spec))
+            ids = f"{idx[0] + 1}" if len(idx) == 1 else f"{idx[0] + 1}-{idx[-1] + 1}"
+            children.append(_Child(f"autopilot host {h + 1} (sysids {ids})",
+                                   [sys.executable, "-m", "mavpilot.autopilot_host", "--spec", str(path)],
+                                   echo=args.verbose))
+        kinds = ", ".join(f"{sum(m.vehicle == v for m in members)} {v}" for v in dict.fromkeys(m.vehicle for m in members))
+        print(f"mavpilot sitl: team of {n} ({kinds}), sysids 1..{n}, instances {base}..{base + n - 1}, "
+              f"speedup {args.speedup:g}, seed {args.seed} (+ index per vehicle)", flush=True)
+        print(f"  plant pid {children[0].proc.pid}; autopilot hosts: "
+              + ", ".join(f"{c.name} pid {c.proc.pid}" for c in children[1:]), flush=True)
+        shared = ", ".join(list(args.out)
+                           + ([f"udp 127.0.0.1:{GCS_UDP_PORT}"] if not args.no_default_outs else []))
+        api = "" if args.no_default_outs else f", MAVSDK udp {API_UDP_PORT_BASE + base}+i"
+        print(f"  ground stations: {shared or 'none'} carries every vehicle; per vehicle i (sysid i+1): "
+              f"tcp 127.0.0.1:{TCP_PORT_BASE + 10 * base}+10i{api}, simulator tcp {SIM_PORT_BASE + base}+i", flush=True)
+        for m in members[:10]:
+            inst = base + m.index
+            print(f"    sysid {m.sysid:3d} {m.vehicle:7s} tcp:{TCP_PORT_BASE + 10 * inst} "
+                  f"home {m.home.lat_deg:.7f},{m.home.lon_deg:.7f}", flush=True)
+        if n > 10:
+            print(f"    ... and {n - 10} more", flush=True)
         return supervise(children)
     finally:
+        for c in children:
+            c.stop()
         for f in workdir.iterdir():
             f.unlink()
         workdir.rmdir()
