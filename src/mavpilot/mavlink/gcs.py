@@ -87,7 +87,7 @@ class GcsInterface:
     # -- the tick ---------------------------------------------------------------
     def tick(self, t_us: int) -> None:
         """Read every link, answer, and send what is due: one datagram/write per peer per tick."""
-        held = self.router.hold()  # not `with router.batch()`: its generator costs ~25 % of a tick
+        held = self.router.hold()  # plain calls: a generator-based `with` cost ~25 % of a tick
         try:
             self._tick(t_us)
         finally:

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import logging
 from collections import defaultdict
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable
 
@@ -247,17 +246,8 @@ class Router:
                 n += link.send(msg)
         return n
 
-    @contextmanager
-    def batch(self):
-        """Every link holds what is sent in the block and flushes at its end (:meth:`Link.batch`)."""
-        held = self.hold()
-        try:
-            yield self
-        finally:
-            self.release(held)
-
     def hold(self) -> list[Link]:
-        """:meth:`Link.hold` on every link; returns them for :meth:`release` (the per-tick form)."""
+        """:meth:`Link.hold` on every link (see :meth:`Link.batch`); returns them for :meth:`release`."""
         held = list(self._links.values())
         for link in held:
             link.hold()
