@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mavpilot.commander.commander import Commander
-from mavpilot.commander.modes import SYSTEMID_MODE
+from mavpilot.commander.modes import ModeTable
 from mavpilot.commander.status import (MAV_RESULT_ACCEPTED, SEV_INFO, SEV_WARNING, BatteryStatus, CommanderStatus,
                                        GcsLinkStatus)
 from mavpilot.estimation import Estimator
@@ -109,7 +109,7 @@ class Autopilot:
         self.last_gps: GpsSample | None = None
         self._last_mode: ControlMode | None = None
         self._events = AutopilotEvents()
-        self.sysid_mode = SYSTEMID_MODE[self.kind]
+        self.sysid_mode = ModeTable(self.kind).number("SYSTEMID")  # the excitation runs in this mode
         self.excitation = ExcitationStage(self.params, *vehicle.actuator_limits())
         self.injection: tuple[int, float] | None = None
         self.flight_log = flight_log
@@ -153,6 +153,7 @@ class Autopilot:
         if self.status is None:  # the first tick: no setpoints yet
             self._fuse_gps()
             state = self.state = self.estimator.state()
+            self._nav_div.due(t_us)  # this run is the divider's first release: post_tick must not repeat it
             self._update_modes(t_us, state)
         mode = self.status.control_mode
         if self._mode_changed(mode) or self.excitation.pop_law_reset():
@@ -160,9 +161,7 @@ class Autopilot:
         controls = self.law.update(t_us, state, self.nav.trajectory, self.nav.attitude, mode)
         controls, self.injection = self.excitation.update(t_us, self.status, controls, self.sysid_mode,
                                                           state=state)
-        if self.excitation.messages:
-            self._events.messages.extend(self.excitation.messages)
-            self.excitation.messages = []
+        self._events.messages.extend(self.excitation.pop_messages())
         self.controls = controls
         self._post = (t_us, state, controls, self.injection, truth)
         return controls

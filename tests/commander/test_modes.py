@@ -50,12 +50,10 @@ def test_gps_loss_fallbacks():
 
 
 def test_systemid_available_and_unknown_names():
-    from mavpilot.commander.modes import SYSTEMID_MODE
-
     t = ModeTable("helicopter")
     assert t.get(25).available and t.get(25).nav == NavMode.HOLD
-    assert ModeTable("fixed_wing").get(SYSTEMID_MODE["fixed_wing"]).nav == NavMode.HEADING_ALT
-    assert SYSTEMID_MODE == {"helicopter": 25, "fixed_wing": 9}
+    assert (t.number("SYSTEMID"), ModeTable("fixed_wing").number("SYSTEMID")) == (25, 9)
+    assert ModeTable("fixed_wing").get(9).nav == NavMode.HEADING_ALT
     assert t.get(99) is None
     with pytest.raises(KeyError, match="no mode 'FBWA'"):
         t.by_name("FBWA")

@@ -134,10 +134,6 @@ WING_MODES: tuple[ModeSpec, ...] = (
     ModeSpec(9, "SYSTEMID", _A.HEADING_ALT, True, False, False, True, False, False),
 )
 
-#: SYSTEMID's number per vehicle kind (the autopilot injects the excitation in it).
-SYSTEMID_MODE = {"helicopter": 25, "fixed_wing": 9}
-
-
 class ModeTable:
     """Lookup by number and by name for one vehicle kind."""
 

@@ -71,6 +71,11 @@ class ExcitationStage:
     def active(self) -> bool:
         return self.signal is not None
 
+    def pop_messages(self) -> list[tuple[int, str]]:
+        """(MAV_SEVERITY, text) announcements since the last call (the commander's habit)."""
+        out, self.messages = self.messages, []
+        return out
+
     def pop_law_reset(self) -> bool:
         """True once after an open-loop run ended: reset the law before its next update."""
         due, self._law_reset = self._law_reset, False
