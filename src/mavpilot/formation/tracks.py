@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mavpilot.navigation.guidance import wrap_pi
+
 _MAX_EXTRAP_S = 1.0  # dead-reckon at most this far past a sample
 
 
@@ -93,11 +95,6 @@ class Track:
         """Heading (rad) extrapolated with the reported yaw rate (at most 1 s ahead)."""
         dt = min(max(t_s - self.t_s, 0.0), _MAX_EXTRAP_S)
         return self.yaw_rad + self.yaw_rate_rad_s * dt
-
-
-def wrap_pi(a: float) -> float:
-    """Angle (rad) wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class FormationHeading:

@@ -117,7 +117,6 @@ class WingFlyer:
         self._orbit_dir = 1.0
         self._last_bearing = math.nan
         self.swept_rad = 0.0
-        self.yaw_goal = math.nan
         self._glide_alt_m = math.inf
         self._leg: tuple[np.ndarray, np.ndarray] | None = None
         self.roll_ff_rad = 0.0
