@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "examples
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import fault_campaign as fc  # noqa: E402
 import pymavlink_flight as ex  # noqa: E402
+from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned  # noqa: E402
 from test_sitl_serial import connect_tcp  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -28,10 +29,13 @@ def _home(m):
     return h.latitude * 1e-7, h.longitude * 1e-7, h.altitude * 1e-3
 
 
+def _ned(msg, home):
+    """SIM_STATE truth as NED metres from ``home`` (lat, lon, alt)."""
+    return lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt, GeoOrigin(*home))
+
+
 def _ne(msg, home):
-    north = math.radians(msg.lat_int * 1e-7 - home[0]) * 6_356_752.0
-    east = math.radians(msg.lon_int * 1e-7 - home[1]) * 6_378_137.0 * math.cos(math.radians(home[0]))
-    return north, east
+    return tuple(_ned(msg, home)[:2])
 
 
 def _statustext(m, prefix: str, timeout_s: float):
@@ -44,6 +48,7 @@ def test_low_battery_from_the_plant_triggers_rtl_and_shows_in_sys_status(sitl_fa
     # take-off (~40 s with the seed's vertical loop), before this test listens for it.
     s = sitl_factory("heli", "--battery-start", "0.32", speedup=0)
     m = connect_tcp(s)
+    home = _home(m)
     b = ex.recv(m, ("BATTERY_STATUS",), 10)
     assert 10.5 < b.voltages[0] * 1e-3 < 12.6 and b.battery_remaining == 32
     ex.takeoff(m, 10.0)
@@ -54,6 +59,11 @@ def test_low_battery_from_the_plant_triggers_rtl_and_shows_in_sys_status(sitl_fa
     bit = MAV.MAV_SYS_STATUS_SENSOR_BATTERY
     assert st.onboard_control_sensors_present & bit and not st.onboard_control_sensors_health & bit
     assert st.battery_remaining < 20 and st.current_battery > 0
+    # Flown, on truth: RTL brings it home and lands it (heli RTL lands), then it disarms.
+    ex.wait_until(m, lambda x: x.get_type() == "HEARTBEAT" and not x.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED,
+                  "landed and disarmed", 180)
+    n, e, d = _ned(ex.recv(m, ("SIM_STATE",), 10), home)
+    assert math.hypot(n, e) < 2.0 and abs(d) < 0.5, (n, e, d)
 
 
 def test_gps_glitch_in_sitl_holds_within_10_m(sitl_factory):
@@ -96,9 +106,8 @@ def test_geofence_breach_in_sitl_returns_home(sitl_factory):
     st = ex.recv(m, ("SYS_STATUS",), 10)
     assert not st.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_GEOFENCE
     far = 0.0
-    msg = ex.wait_until(m, lambda x: x.get_type() == "SIM_STATE" and math.hypot(*_ne(x, home)) < 2.0,
-                        "back home", 90)
-    assert msg is not None
+    ex.wait_until(m, lambda x: x.get_type() == "SIM_STATE" and math.hypot(*_ne(x, home)) < 2.0,
+                  "back home", 90)  # raises if the vehicle never gets there
     for _ in range(20):
         far = max(far, math.hypot(*_ne(ex.recv(m, ("SIM_STATE",), 10), home)))
     assert far < 3.0

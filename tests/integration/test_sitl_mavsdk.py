@@ -129,7 +129,6 @@ def test_heli_mavsdk_full_flight(flight):
     act.land()
     truth.wait(lambda: not truth.armed, 90.0, "landed and disarmed")
     assert truth.height_m < 0.5, f"disarmed at {truth.height_m:.1f} m: {truth.texts[-8:]}"
-    assert truth.height_m < 0.5
     assert math.hypot(truth.pos_ned[0], truth.pos_ned[1]) < 2.0
     assert LandedState(tel.landed_state()) == LandedState.ON_GROUND
 
