@@ -5,10 +5,13 @@ Usage::
 
     python tools/sysid_pipeline.py FLIGHT.tlog --vehicle heli --out heli_id.toml [--plots DIR]
     python tools/sysid_pipeline.py wing.tlog --vehicle elevon --out wing_id.toml --validate-log other.tlog
+    python tools/sysid_pipeline.py FLIGHT.tlog --vehicle heli --out heli_id.toml --reference heli
 
 The same steps as ``mavpilot sysid segments|fit|validate``; prints one JSON
 report (segments, fitted parameters with Cramer-Rao bounds or ARX poles, the
-validation fit % on held-out doublets). Exit code 2 on a user error.
+validation fit % on held-out doublets; with ``--reference`` the relative errors
+against that vehicle file, :mod:`mavpilot.sysid.compare`: in SITL, the plant's
+own parameters). Exit code 2 on a user error.
 """
 
 from __future__ import annotations
@@ -31,10 +34,13 @@ def main(argv=None) -> int:
     p.add_argument("--wing-method", choices=["pem", "oe", "arx"], default="pem",
                    help="wing: prediction error (AR noise model) or output error on Euler rates "
                         "(pem, oe) or ARX on gyro rates (arx)")
+    p.add_argument("--reference", default=None, metavar="VEHICLE",
+                   help="print the identified models' relative errors against this vehicle file "
+                        "(in SITL: the plant's, e.g. heli or elevon)")
     args = p.parse_args(argv)
 
     from mavpilot.models import VehicleFileError, load_vehicle
-    from mavpilot.sysid import pipeline, vehicle_out
+    from mavpilot.sysid import compare, pipeline, vehicle_out
     from mavpilot.sysid.segments import find_segments
 
     try:
@@ -59,6 +65,8 @@ def main(argv=None) -> int:
         vdata = pipeline.load(args.validate_log, new, args.log_rate) if args.validate_log else data
         report["validation"] = pipeline.validate(vdata, new, args.plots, wing_outputs=outs)
         report["out"] = args.out
+        if args.reference:
+            report["vs_reference"] = compare.reference_errors(new, load_vehicle(args.reference))
     except (VehicleFileError, ValueError) as exc:  # LogError, NoExcitationError, FitError are ValueErrors
         print(f"sysid_pipeline: error: {exc}", file=sys.stderr)
         return 2

@@ -15,16 +15,13 @@ import pytest
 from mavpilot.laws import heli_common as hc
 from mavpilot.models import load_vehicle
 from mavpilot.sysid import heli as sh
-from mavpilot.sysid import pipeline, vehicle_out
+from mavpilot.sysid import compare, pipeline, vehicle_out
 from sitl.fly import fly
 
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
 
 
-def _yaw(A, B, si, ii):
-    i = [si["r"], si["r_fb"]]
-    Ay, By = A[np.ix_(i, i)], B[i, ii["d_ped"]]
-    return np.sort_complex(np.linalg.eigvals(Ay)), float(-np.linalg.solve(Ay, By)[0])
+_yaw = compare.heli_yaw
 
 
 @pytest.fixture(scope="module")

@@ -18,22 +18,15 @@ import numpy as np
 import pytest
 
 from mavpilot.models import load_vehicle
-from mavpilot.sysid import pipeline, vehicle_out
+from mavpilot.sysid import compare, pipeline, vehicle_out
 from mavpilot.sysid import wing_oe as wo
 from sitl.fly import fly
 
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
 
 
-def _ref(v, name):
-    tf = v.tf(name)
-    return np.asarray(tf.num, float), np.asarray(tf.den, float), tf.dt_s
-
-
-def _pole_errors(got, ref):
-    """Relative distance of each reference pole (continuous, rad/s) to the nearest fitted one."""
-    pg, pr = wo.model_poles_s(got), wo.model_poles_s(ref)
-    return np.array([np.min(np.abs(pg - p)) / abs(p) for p in pr]), pr
+_ref = compare.tf_tuple
+_pole_errors = compare.pole_errors
 
 
 @pytest.fixture(scope="module", params=[1, 2], ids=lambda s: f"seed{s}")
