@@ -145,13 +145,9 @@ def _run(tick, world, ap, rec, script, prime_steps, n_steps, dt_s, kick_body_m_s
 def _open_flight_log(path, vehicle: VehicleConfig, home):
     if path is None:
         return None
-    from mavpilot.flightlog import FlightLogWriter
+    from mavpilot.flightlog import for_vehicle
 
-    names = list(vehicle.section("actuators", "names"))
-    thr = next((names.index(n) for n in ("throttle", "d_col") if n in names), None)
-    lo, hi = vehicle.actuator_limits()
-    rng = (float(lo[thr]), float(hi[thr])) if thr is not None else (0.0, 1.0)
-    return FlightLogWriter(path, throttle_channel=thr, throttle_range=rng, home=home)
+    return for_vehicle(path, vehicle, home)
 
 
 def _sensor_config(scenario: Scenario, noise: bool) -> SensorConfig:

@@ -209,16 +209,11 @@ class HostedVehicle:
 
 def open_flight_log(directory: str, autopilot: Autopilot, sysid: int, tag: str):
     """A FlightLogWriter for ``autopilot`` at ``directory/<tag>flight.tlog`` (throttle channel, home)."""
-    from mavpilot.flightlog import FlightLogWriter
+    from mavpilot.flightlog import for_vehicle
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    names = list(autopilot.vehicle.section("actuators", "names"))
-    thr = next((names.index(n) for n in ("throttle", "d_col") if n in names), None)
-    lo, hi = autopilot.vehicle.actuator_limits()
-    rng = (float(lo[thr]), float(hi[thr])) if thr is not None else (0.0, 1.0)
-    return FlightLogWriter(d / f"{tag}flight.tlog", source_system=sysid, throttle_channel=thr,
-                           throttle_range=rng, home=autopilot.home)
+    return for_vehicle(d / f"{tag}flight.tlog", autopilot.vehicle, autopilot.home, source_system=sysid)
 
 
 def run_host(vehicles: list[HostedVehicle]) -> None:

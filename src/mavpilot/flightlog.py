@@ -199,3 +199,13 @@ class FlightLogWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def for_vehicle(path: str | Path, vehicle, home, source_system: int = 1) -> FlightLogWriter:
+    """A writer for ``vehicle``: its throttle channel (``throttle`` or ``d_col``) and range from the file."""
+    names = list(vehicle.section("actuators", "names"))
+    thr = next((names.index(n) for n in ("throttle", "d_col") if n in names), None)
+    lo, hi = vehicle.actuator_limits()
+    rng = (float(lo[thr]), float(hi[thr])) if thr is not None else (0.0, 1.0)
+    return FlightLogWriter(path, source_system=source_system, throttle_channel=thr, throttle_range=rng,
+                           home=home)
