@@ -132,11 +132,12 @@ def server_from_args(args) -> PlantServer:
     if args.team:
         with open(args.team) as f:
             spec = json.load(f)
-        members, port_base = spec["members"], int(spec["port_base"])
-        worlds = [world_from_args(args, m["vehicle"], GeoOrigin(*m["home"]), args.seed + int(m["index"]))
-                  for m in members]
-        ports = [port_base + int(m["index"]) for m in members]
-        sysids = [int(m["index"]) + 1 for m in members]
+        from mavpilot.sitl_team import TeamMember
+
+        members, port_base = [TeamMember.from_dict(m) for m in spec["members"]], int(spec["port_base"])
+        worlds = [world_from_args(args, m.vehicle, m.home, args.seed + m.index) for m in members]
+        ports = [port_base + m.index for m in members]
+        sysids = [m.sysid for m in members]
     else:
         worlds, ports, sysids = [world_from_args(args)], [args.port], None
     rates = [SENSOR_RATE_HZ[w.vehicle.kind] for w in worlds]

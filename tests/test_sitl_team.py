@@ -5,7 +5,7 @@ import math
 import pytest
 
 from mavpilot.navigation.geodesy import DEFAULT_HOME, lla_to_ned
-from mavpilot.sitl_team import (MemberPorts, TeamError, TeamMember, line_team, load_team, parse_team,
+from mavpilot.sitl_team import (TeamError, TeamMember, line_team, load_team, parse_team,
                                 split_hosts)
 
 
@@ -21,11 +21,6 @@ def test_line_team_is_spaced_east_with_sysids_1_to_n():
         n, e = _ne(m)
         assert n == pytest.approx(0.0, abs=1e-6) and e == pytest.approx(5.0 * i, abs=1e-3)
         assert m.home.alt_m == DEFAULT_HOME.alt_m
-
-
-def test_member_ports_follow_ardupilot_and_px4_offsets():
-    p = MemberPorts(3)
-    assert (p.sim_port, p.tcp_port, p.api_port) == (4563, 5790, 14543)
 
 
 def test_member_roundtrips_through_json_dict():

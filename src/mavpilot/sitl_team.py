@@ -36,10 +36,6 @@ from pathlib import Path
 
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin, ned_to_lla
 
-SIM_PORT_BASE = 4560
-TCP_PORT_BASE = 5760
-GCS_UDP_PORT = 14550
-API_UDP_PORT_BASE = 14540
 DEFAULT_SPACING_M = 5.0
 MAX_TEAM = 250  # sysids are 1..255; leave room for ground stations
 
@@ -85,25 +81,6 @@ class TeamMember:
     def from_dict(cls, d: dict) -> "TeamMember":
         lat, lon, alt = (float(v) for v in d["home"])
         return cls(int(d["index"]), str(d["vehicle"]), d.get("law"), GeoOrigin(lat, lon, alt))
-
-
-@dataclass(frozen=True)
-class MemberPorts:
-    """Ports of one member at instance ``instance`` (ArduPilot/PX4 offsets)."""
-
-    instance: int
-
-    @property
-    def sim_port(self) -> int:
-        return SIM_PORT_BASE + self.instance
-
-    @property
-    def tcp_port(self) -> int:
-        return TCP_PORT_BASE + 10 * self.instance
-
-    @property
-    def api_port(self) -> int:
-        return API_UDP_PORT_BASE + self.instance
 
 
 def offset_home(home: GeoOrigin, north_m: float, east_m: float) -> GeoOrigin:
