@@ -249,11 +249,6 @@ class PlantServer:
                          for w, r, p, s in zip(worlds, rates, ports, sysids)]
         self.speedup, self.lockstep, self.duration_s, self.log = speedup, lockstep, duration_s, log
         self.t_us = 0
-        self.ticks = 0
-
-    @property
-    def world(self) -> World:
-        return self.vehicles[0].world
 
     def listen(self) -> None:
         for v in self.vehicles:
@@ -298,7 +293,6 @@ class PlantServer:
                     self._await(due, by_fd, poller)
                 else:
                     self._free_run(due, by_fd)
-                self.ticks += 1
                 if self.speedup > 0:
                     ahead_s = min(v.next_t_us for v in vehicles) * 1e-6 / self.speedup - (time.monotonic() - wall0)
                     if ahead_s > 0:
@@ -346,15 +340,6 @@ class PlantServer:
     def request_replug(self) -> None:
         for v in self.vehicles:
             v.replug_requested = True
-
-    @property
-    def steps(self) -> int:
-        """Steps done by the first vehicle (its clock in steps)."""
-        return self.vehicles[0].k
-
-    @property
-    def dt_s(self) -> float:
-        return self.vehicles[0].dt_s
 
     def close(self) -> None:
         for v in self.vehicles:
