@@ -12,14 +12,6 @@ rates and attitude, for the output-error fit of (7), (8)
 (:mod:`mavpilot.sysid.wing_oe`, :func:`fit_wing_oe`; the default method of
 ``mavpilot sysid fit`` for a wing, log read at the 30 Hz tick rate).
 Wing outputs ``"rates"``: gyro q p r, as on the real wing (the ARX path).
-``"angles"``: theta, phi (and gyro r) with the vehicle file's rate-to-angle
-maps ``theta_q``, ``phi_p`` divided out at the 5 Hz grid
-(:func:`angle_maps`), meant to give the models' own q, p from the SITL
-plant, whose body rates are Euler-angle derivatives of ``theta_q * (7)``
-and ``phi_p * (8)``, not (7)/(8)'s internal q, p (scaled by the paper's
-maps, ~0.1 at mid band, with a washout at DC). Not yet accurate on
-closed-loop 30 Hz SITL logs (the 5 Hz relation holds only for inputs held
-at 5 Hz): see docs/sysid.md.
 """
 
 from __future__ import annotations
@@ -36,36 +28,10 @@ from mavpilot.sysid.logread import read_log
 
 HELI_OUT = ("p", "q", "r", "w")
 WING_OUT = ("q", "p", "r")
-WING_ANGLE_OUT = ("theta", "phi", "r")
 WING_MODELS = (("q_dA", 0, 0), ("p_dD", 1, 1), ("r_dD", 2, 1))  # (name, output, input)
 # AR order of the wing fit's noise model at the 30 Hz ticks: 4 whitens the estimator's
 # rate error on seeds 1-3 (8 fits the noise no better and moves seed 3's (7) 10 % off)
 WING_NOISE_ORDER = 4
-
-
-def angle_maps(vehicle) -> dict[int, tuple]:
-    """Output column -> (num, den) of the rate-to-angle map to divide out (wing, ``"angles"``)."""
-    out = {}
-    for col, name in ((0, "theta_q"), (1, "phi_p")):
-        tf = vehicle.tf(name)
-        if len(np.trim_zeros(np.asarray(tf.num, float), "f")) != len(tf.den):
-            raise ValueError(f"{vehicle.path}: [models.{name}] must be biproper to be divided out")
-        out[col] = (np.asarray(tf.num, float), np.asarray(tf.den, float), tf.dt_s)
-    return out
-
-
-def undo_angle_maps(y: np.ndarray, maps: dict | None, rate_hz: float) -> np.ndarray:
-    """``y`` (N, 3) at the maps' rate with angle columns turned back into the models' rates."""
-    if not maps:
-        return y
-    from scipy import signal
-
-    y = np.array(y, float, copy=True)
-    for col, (num, den, dt) in maps.items():
-        if abs(dt * rate_hz - 1.0) > 1e-9:
-            raise ValueError(f"angle map is at {1 / dt:g} Hz, the data at {rate_hz:g} Hz")
-        y[:, col] = signal.lfilter(den, np.trim_zeros(num, "f"), y[:, col])
-    return y
 
 
 def default_log_rate(vehicle) -> float:
@@ -106,10 +72,10 @@ def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: flo
              wing_outputs: str = "rates"):
     """Preprocessed segments of ``kinds`` (list of SegmentData) for the vehicle's channels.
 
-    ``wing_outputs``: ``"rates"`` (q p r) or ``"angles"`` (theta phi r), degrees (module docstring).
+    ``wing_outputs``: ``"rates"`` (q p r) or ``"euler"`` (Euler rates), degrees (module docstring).
     """
-    if wing_outputs not in ("rates", "angles", "euler"):
-        raise ValueError(f"wing_outputs must be 'rates', 'angles' or 'euler', got {wing_outputs!r}")
+    if wing_outputs not in ("rates", "euler"):
+        raise ValueError(f"wing_outputs must be 'rates' or 'euler', got {wing_outputs!r}")
     segs = []
     for s in sg.find_segments(data):
         # one record per excitation: a mixed input (both elevons) shows on two channels at once
@@ -120,7 +86,7 @@ def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: flo
     if vehicle.kind == "helicopter":
         return [sg.prepare(data, s, range(4), HELI_OUT, pre_s, cutoff_hz) for s in segs]
     out = []
-    outs = {"rates": WING_OUT, "angles": WING_ANGLE_OUT, "euler": wo.EULER_OUT}[wing_outputs]
+    outs = {"rates": WING_OUT, "euler": wo.EULER_OUT}[wing_outputs]
     if wing_outputs == "euler" and "theta_dot" not in data.outputs:
         wo.add_euler_rates(data)
     for s in segs:
@@ -159,12 +125,9 @@ def fit_heli(sets, vehicle, f_lo_hz=0.2, f_hi_hz=2.0, axes=None):
     return A2, B2, {"axes": report, "changed": changed}
 
 
-def fit_wing(sets, na=3, nb=2, nk=1, fit_rate_hz=5.0, resample="pick", maps: dict | None = None):
-    """MIMO ARX of (7)-(9) on ``sets``; ``maps`` (:func:`angle_maps`) for ``"angles"`` sets."""
-    data = []
-    for s in sets:
-        u, y = arx_mod.resample(s.u, s.y, s.rate_hz, fit_rate_hz, resample)
-        data.append((u, undo_angle_maps(y, maps, fit_rate_hz)))
+def fit_wing(sets, na=3, nb=2, nk=1, fit_rate_hz=5.0, resample="pick"):
+    """MIMO ARX of (7)-(9) on ``sets`` (``"rates"`` outputs)."""
+    data = [arx_mod.resample(s.u, s.y, s.rate_hz, fit_rate_hz, resample) for s in sets]
     m = arx_mod.fit_arx(data, na, nb, nk, 1.0 / fit_rate_hz, sets[0].input_names, list(WING_OUT))
     models, report = {}, {}
     for name, i, j in WING_MODELS:
@@ -247,11 +210,10 @@ def heli_sim(vehicle, d):
     return out
 
 
-def wing_sim(vehicle, d, fit_rate_hz: float, maps: dict | None = None):
+def wing_sim(vehicle, d, fit_rate_hz: float):
     """Free-run and one-step-ahead q p r of the vehicle's (7)-(9) at their rate, on segment ``d``."""
     tf0 = vehicle.tf("q_dA")
     u, y = arx_mod.resample(d.u, d.y, d.rate_hz, 1.0 / tf0.dt_s)
-    y = undo_angle_maps(y, maps, 1.0 / tf0.dt_s)
     ysim, yone = np.zeros_like(y), np.zeros_like(y)
     for name, i, j in WING_MODELS:
         tf = vehicle.tf(name)
@@ -269,7 +231,6 @@ def wing_sim(vehicle, d, fit_rate_hz: float, maps: dict | None = None):
 def validate(data, vehicle, plots_dir=None, wing_outputs: str = "rates") -> list[dict]:
     """Fit % and one-step error of ``vehicle`` on every doublet in ``data``."""
     sets = prepared(data, vehicle, kinds=("doublet",), wing_outputs=wing_outputs)
-    maps = angle_maps(vehicle) if vehicle.kind != "helicopter" and wing_outputs == "angles" else None
     results = []
     for k, d in enumerate(sets):
         if vehicle.kind == "helicopter":
@@ -283,7 +244,7 @@ def validate(data, vehicle, plots_dir=None, wing_outputs: str = "rates") -> list
             ysim = np.column_stack([wo.rate_response_z(vehicle, n, d.u[:, j], d.rate_hz)
                                     for n, (_, j, _) in wo.OE_MODELS.items()])
         else:
-            u, y, ysim, yone, dt = wing_sim(vehicle, d, 5.0, maps)
+            u, y, ysim, yone, dt = wing_sim(vehicle, d, 5.0)
             t = d.t_s[0] + dt * np.arange(y.shape[0])
             names = list(WING_OUT)
         rep = {"segment": d.segment.as_dict(), "outputs": va.report(names, y, ysim, yone)}
