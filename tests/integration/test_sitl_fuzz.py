@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import socket
-import statistics
 import struct
 import sys
 import threading
@@ -36,10 +35,7 @@ NAN, INF = math.nan, math.inf
 _HOSTILE_FLOATS = (NAN, INF, -INF, 1e30, -1e30, 3.4e38)
 
 
-def wait_prearm(m, timeout_s: float = 60.0) -> None:
-    """Wait until SYS_STATUS reports the pre-arm checks passing (GUIDED needs a position)."""
-    ex.wait_until(m, lambda x: x.get_type() == "SYS_STATUS" and
-                  x.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_PREARM_CHECK, "pre-arm checks", timeout_s)
+wait_prearm = ex.wait_prearm
 
 
 # -- the fuzzer -------------------------------------------------------------------

@@ -27,10 +27,7 @@ PARAM, NEW_VALUE = "HCAS_KV_XY", -0.07
 FORCE = 21196
 
 
-def wait_prearm(m, timeout_s: float = 60.0) -> None:
-    """Wait until SYS_STATUS reports the pre-arm checks passing (GUIDED needs a position)."""
-    ex.wait_until(m, lambda x: x.get_type() == "SYS_STATUS" and
-                  x.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_PREARM_CHECK, "pre-arm checks", timeout_s)
+wait_prearm = ex.wait_prearm
 
 
 def _arm_msg(m, arm: bool):

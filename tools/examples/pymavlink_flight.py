@@ -63,6 +63,12 @@ def recv(m, types, timeout_s: float = 30.0):
     return wait_until(m, lambda msg: msg.get_type() in types, f"{types}", timeout_s)
 
 
+def wait_prearm(m, timeout_s: float = 60.0) -> None:
+    """Wait until SYS_STATUS reports the pre-arm checks passing (GUIDED needs a position)."""
+    wait_until(m, lambda x: x.get_type() == "SYS_STATUS" and
+               x.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_PREARM_CHECK, "pre-arm checks", timeout_s)
+
+
 def set_mode(m, name: str, attempts: int = 20) -> None:
     """Request a mode until the heartbeat shows it (GUIDED is refused until the pre-arm checks pass)."""
     number = m.mode_mapping()[name]
