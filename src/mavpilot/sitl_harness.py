@@ -147,6 +147,12 @@ def start_team(tmp_path: Path, *extra: str, count: int | None = None, team: str 
     return Sitl(proc, vehicle, instance, gcs_port, [], log_path, count=n)
 
 
+def sim_state_ned(msg, home) -> np.ndarray:
+    """A SIM_STATE's truth as NED metres from ``home`` (a GeoOrigin or (lat, lon, alt))."""
+    origin = home if isinstance(home, GeoOrigin) else GeoOrigin(*home)
+    return lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt, origin)
+
+
 class TruthListener:
     """Plant truth and autopilot events from a pymavlink listener on one of a SITL's out ports.
 
@@ -181,7 +187,7 @@ class TruthListener:
             elif kind == "HOME_POSITION":
                 self.home = GeoOrigin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
             elif kind == "SIM_STATE" and self.home is not None:
-                self.pos_ned = lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt, self.home)
+                self.pos_ned = sim_state_ned(msg, self.home)
                 self.track.append(self.pos_ned)
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 self.heartbeat = msg

@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "examples
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import fault_campaign as fc  # noqa: E402
 import pymavlink_flight as ex  # noqa: E402
-from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned  # noqa: E402
+from mavpilot.sitl_harness import sim_state_ned  # noqa: E402
 from test_sitl_serial import connect_tcp  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -29,9 +29,7 @@ def _home(m):
     return h.latitude * 1e-7, h.longitude * 1e-7, h.altitude * 1e-3
 
 
-def _ned(msg, home):
-    """SIM_STATE truth as NED metres from ``home`` (lat, lon, alt)."""
-    return lla_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt, GeoOrigin(*home))
+_ned = sim_state_ned
 
 
 def _ne(msg, home):

@@ -25,6 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "examples"))
 import pymavlink_flight as ex  # noqa: E402
+from mavpilot.sitl_harness import sim_state_ned  # noqa: E402
 
 pytestmark = pytest.mark.integration
 MAV = mavutil.mavlink
@@ -178,10 +179,8 @@ class Observer(threading.Thread):
             elif t == "HOME_POSITION":
                 self.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
             elif t == "SIM_STATE" and self.home is not None:
-                n = math.radians(msg.lat_int * 1e-7 - self.home[0]) * 6_356_752.0
-                e = (math.radians(msg.lon_int * 1e-7 - self.home[1]) * 6_378_137.0
-                     * math.cos(math.radians(self.home[0])))
-                self.truth.append((self.t_ms, n, e, msg.alt - self.home[2]))
+                n, e, d = sim_state_ned(msg, self.home)
+                self.truth.append((self.t_ms, n, e, -d))
 
     def rate(self, w0: float, w1: float) -> float:
         """Vehicle seconds per wall second between wall times ``w0`` and ``w1``."""

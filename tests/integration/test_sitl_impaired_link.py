@@ -12,19 +12,16 @@ from a second, clean out port.
 from __future__ import annotations
 
 import math
-import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
 
 from mavpilot.netem import TO_CLIENT, TO_SENDER, UdpImpairment
-from mavpilot.sitl_harness import free_udp_port
+from mavpilot.navigation.geodesy import GeoOrigin, ned_to_lla
+from mavpilot.sitl_harness import free_udp_port, sim_state_ned
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "examples"))
-import pymavlink_flight as ex  # noqa: E402
 
 pytestmark = pytest.mark.integration
 MAV = mavutil.mavlink
@@ -53,10 +50,8 @@ class Truth(threading.Thread):
             if msg.get_type() == "HOME_POSITION":
                 self.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
             elif self.home is not None:
-                n = math.radians(msg.lat_int * 1e-7 - self.home[0]) * 6_356_752.0
-                e = (math.radians(msg.lon_int * 1e-7 - self.home[1]) * 6_378_137.0
-                     * math.cos(math.radians(self.home[0])))
-                self.pos = (n, e, msg.alt - self.home[2])
+                n, e, d = sim_state_ned(msg, self.home)
+                self.pos = (n, e, -d)
 
     def wait(self, pred, what: str, wall_s: float):
         end = time.monotonic() + wall_s
@@ -139,11 +134,10 @@ def test_mission_uploads_and_flies_through_30pct_loss_and_200ms_latency(sitl_fac
                                            source_component=190)
             m.wait_heartbeat(timeout=30)
             home = _recv(m, ("HOME_POSITION",), 30)
-            lat0, lon0 = home.latitude * 1e-7, home.longitude * 1e-7
-            d = 1.0 / 111_320.0
+            origin = GeoOrigin(home.latitude * 1e-7, home.longitude * 1e-7, home.altitude * 1e-3)
             frame = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-            rows = [(MAV.MAV_FRAME_GLOBAL, lat0, lon0, home.altitude * 1e-3)]  # home at seq 0
-            rows += [(frame, lat0 + n * d, lon0 + e * d / math.cos(math.radians(lat0)), ALT_M) for n, e in LEGS]
+            rows = [(MAV.MAV_FRAME_GLOBAL, origin.lat_deg, origin.lon_deg, origin.alt_m)]  # home at seq 0
+            rows += [(frame, *ned_to_lla((n, e, 0.0), origin)[:2], ALT_M) for n, e in LEGS]
             items = [MAV.MAVLink_mission_item_int_message(m.target_system, 1, seq, fr, MAV.MAV_CMD_NAV_WAYPOINT,
                                                           0, 1, 0, 1.0, 0, math.nan, int(la * 1e7), int(lo * 1e7),
                                                           alt) for seq, (fr, la, lo, alt) in enumerate(rows)]

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from mavpilot.sitl_harness import TruthListener  # noqa: E402
-from mavpilot.navigation.geodesy import GeoOrigin
+from mavpilot.navigation.geodesy import GeoOrigin, ned_to_lla
 
 pytestmark = [pytest.mark.integration,
               pytest.mark.skipif(shutil.which("mavproxy.py") is None, reason="MAVProxy not installed")]
@@ -103,11 +103,9 @@ def session(sitl_factory, tmp_path):
 
 def write_wpl(path, home: GeoOrigin, points_ne, alt_rel_m: float, radius_m: float) -> None:
     """A QGC WPL 110 file: seq 0 home (frame 0, MSL), then NAV_WAYPOINTs (frame 3, relative)."""
-    r_n, r_e = home.radii_m
     rows = [f"0\t1\t0\t16\t0\t0\t0\t0\t{home.lat_deg:.8f}\t{home.lon_deg:.8f}\t{home.alt_m:.3f}\t1"]
     for i, (n, e) in enumerate(points_ne, start=1):
-        lat = home.lat_deg + math.degrees(n / r_n)
-        lon = home.lon_deg + math.degrees(e / r_e)
+        lat, lon, _ = ned_to_lla((n, e, 0.0), home)
         rows.append(f"{i}\t0\t3\t16\t0\t{radius_m:g}\t0\t0\t{lat:.8f}\t{lon:.8f}\t{alt_rel_m:g}\t1")
     path.write_text("QGC WPL 110\n" + "\n".join(rows) + "\n")
 

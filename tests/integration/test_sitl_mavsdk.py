@@ -28,7 +28,7 @@ from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E4
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
 
 from mavpilot.sitl_harness import TruthListener  # noqa: E402
-from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned  # noqa: E402
+from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned, ned_to_lla  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -38,8 +38,8 @@ WALL_GUARD_S = 60.0  # per wait; only against hangs (sim-time limits decide)
 
 def offset_deg(home: GeoOrigin, north_m: float, east_m: float) -> tuple[float, float]:
     """Latitude/longitude of a point ``north_m``/``east_m`` from ``home`` (flat-earth, < 1 km)."""
-    r_n, r_e = home.radii_m
-    return (home.lat_deg + math.degrees(north_m / r_n), home.lon_deg + math.degrees(east_m / r_e))
+    lat, lon, _ = ned_to_lla((north_m, east_m, 0.0), home)
+    return lat, lon
 
 
 @pytest.fixture

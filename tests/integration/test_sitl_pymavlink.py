@@ -16,6 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "examples"))
 import pymavlink_flight as ex  # noqa: E402
+from mavpilot.navigation.geodesy import GeoOrigin, ned_to_lla  # noqa: E402
+from mavpilot.sitl_harness import sim_state_ned  # noqa: E402
 
 pytestmark = pytest.mark.integration
 MAV = mavutil.mavlink
@@ -27,11 +29,8 @@ def truth(m, timeout_s: float = 10.0):
     if home is None:
         h = ex.recv(m, ("HOME_POSITION",), timeout_s)
         home = m._home = (h.latitude * 1e-7, h.longitude * 1e-7, h.altitude * 1e-3)
-    s = ex.recv(m, ("SIM_STATE",), timeout_s)
-    lat, lon = s.lat_int * 1e-7, s.lon_int * 1e-7
-    north = math.radians(lat - home[0]) * 6_356_752.0
-    east = math.radians(lon - home[1]) * 6_378_137.0 * math.cos(math.radians(home[0]))
-    return north, east, s.alt - home[2]
+    north, east, down = sim_state_ned(ex.recv(m, ("SIM_STATE",), timeout_s), home)
+    return north, east, -down
 
 
 def test_heli_guided_takeoff_targets_params_mission_land(sitl_factory):
@@ -126,11 +125,9 @@ def test_wing_auto_mission_reaches_waypoints_and_holds_altitude(sitl_factory):
     assert m.mav_type == MAV.MAV_TYPE_FIXED_WING and m.flightmode in m.mode_mapping()
     home = ex.recv(m, ("HOME_POSITION",))
     home_lla = (home.latitude * 1e-7, home.longitude * 1e-7, home.altitude * 1e-3)
-    lat0, lon0 = home_lla[:2]
-    d = 1.0 / 111_320.0
-    cos0 = math.cos(math.radians(lat0))
+    origin = GeoOrigin(*home_lla)
     legs = [(500, 0), (500, 500), (0, 500)]
-    ex.upload_mission(m, [(lat0 + n * d, lon0 + e * d / cos0, 80.0) for n, e in legs], home_lla)
+    ex.upload_mission(m, [(*ned_to_lla((n, e, 0.0), origin)[:2], 80.0) for n, e in legs], home_lla)
     ex.arm(m)
     ex.set_mode(m, "AUTO")
     reached = set()

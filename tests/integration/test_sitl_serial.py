@@ -22,15 +22,15 @@ from pymavlink import mavutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "examples"))
 import pymavlink_flight as ex  # noqa: E402
+from mavpilot.sitl_harness import sim_state_ned  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
 
 def _truth(m, home):
     s = ex.recv(m, ("SIM_STATE",), 10)
-    north = math.radians(s.lat_int * 1e-7 - home[0]) * 6_356_752.0
-    east = math.radians(s.lon_int * 1e-7 - home[1]) * 6_378_137.0 * math.cos(math.radians(home[0]))
-    return north, east, s.alt - home[2], s
+    north, east, down = sim_state_ned(s, home)
+    return north, east, -down, s
 
 
 def connect_tcp(s, timeout_s: float = 30.0):
@@ -84,9 +84,8 @@ def test_flight_over_a_pty_survives_an_unplug(sitl_factory):
         if msg.get_type() == "ATTITUDE":
             t_ms = msg.time_boot_ms
             continue
-        north = math.radians(msg.lat_int * 1e-7 - home[0]) * 6_356_752.0
-        east = math.radians(msg.lon_int * 1e-7 - home[1]) * 6_378_137.0 * math.cos(math.radians(home[0]))
-        errs.append(math.dist((north, east, msg.alt - home[2]), (n, e, 10.0)))
+        north, east, down = sim_state_ned(msg, home)
+        errs.append(math.dist((north, east, -down), (n, e, 10.0)))
     hb = ex.recv(m, ("HEARTBEAT",), 10)
     assert len(errs) > 20
     print("max hold error after replug (m):", round(max(errs), 3), "samples", len(errs))

@@ -7,7 +7,6 @@ the plant's truth (SIM_STATE per sysid), not only the vehicles' reports.
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys
@@ -17,6 +16,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned
 from mavpilot.sitl_harness import start_team
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "examples"))
@@ -65,7 +65,7 @@ def truth_by_sysid(url: str, n: int) -> dict:
 
 
 def _east_m(lon_a: float, lon_b: float, lat: float) -> float:
-    return math.radians(lon_b - lon_a) * 6_378_137.0 * math.cos(math.radians(lat))
+    return float(lla_to_ned(lat, lon_b, 0.0, GeoOrigin(lat, lon_a, 0.0))[1])
 
 
 def test_count_3_heard_on_one_port_each_armable_two_take_off(team_factory):
