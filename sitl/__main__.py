@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alt", type=float, default=None, help="airborne start altitude (m)")
     p.add_argument("--no-noise", action="store_true")
     p.add_argument("--free-run", action="store_true", help="do not wait for actuators (no lockstep)")
+    p.add_argument("--spin-wait", type=int, default=0, metavar="N",
+                   help="one vehicle over TCP: poll the simulator link up to N times (~1 us each) before a read "
+                        "blocks; for flat-out lockstep with the autopilot on another CPU (mavpilot sitl sets it)")
     p.add_argument("--duration", type=float, default=float("inf"), help="stop after this many sim seconds")
     p.add_argument("--team", default=None, metavar="FILE.json",
                    help="serve a team (members and port base, JSON) instead of --vehicle/--port")
@@ -142,7 +145,8 @@ def server_from_args(args) -> PlantServer:
         worlds, ports, sysids = [world_from_args(args)], [args.port], None
     rates = [SENSOR_RATE_HZ[w.vehicle.kind] for w in worlds]
     return PlantServer(worlds, rates, ports, speedup=args.speedup, lockstep=not args.free_run,
-                       duration_s=args.duration, sysids=sysids, serial=serial_port_from_args(args))
+                       duration_s=args.duration, sysids=sysids, serial=serial_port_from_args(args),
+                       spin_wait=args.spin_wait)
 
 
 def main(argv=None) -> int:

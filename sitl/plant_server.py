@@ -30,6 +30,7 @@ import time
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavpilot.mavlink import hil
+from mavpilot.mavlink.spin_wait import SpinWait
 from sitl.serial_port import SerialPort
 from sitl.truth import TruthState
 from sitl.world import World
@@ -65,7 +66,7 @@ class VehicleEndpoint:
 
     def __init__(self, world: World, sensor_rate_hz: float, port: int, host: str, sysid: int,
                  truth_rate_hz: float, serial: SerialPort | None = None,
-                 battery_rate_hz: float = BATTERY_RATE_HZ) -> None:
+                 battery_rate_hz: float = BATTERY_RATE_HZ, spin_wait: int = 0) -> None:
         if not (math.isfinite(sensor_rate_hz) and sensor_rate_hz > 0):
             raise ValueError(f"sensor_rate_hz must be > 0, got {sensor_rate_hz!r}")
         self.world, self.port, self.host, self.sysid = world, port, host, sysid
@@ -79,6 +80,7 @@ class VehicleEndpoint:
         self.reader = hil.FrameReader()
         self.serial = serial
         self.sock = None  # a TCP socket, or the SerialPort
+        self.spin = SpinWait(spin_wait) if spin_wait > 0 else None  # TCP: poll before blocking
         self.listener: socket.socket | None = None
         self.k = 0  # steps done
         self.frame = b""  # the packed messages of step k, ready to send
@@ -125,7 +127,7 @@ class VehicleEndpoint:
         if self.serial is not None:
             return self._recv_serial(resend)
         try:
-            data = self.sock.recv(65536)
+            data = self.spin.recv(self.sock) if self.spin is not None else self.sock.recv(65536)
         except ConnectionError:
             data = b""
         if not data:
@@ -228,11 +230,15 @@ class PlantServer:
         the latest answer heard.
     duration_s : float
         Stop after this much simulation time.
+    spin_wait : int
+        One vehicle over TCP: poll its socket up to this many times before a
+        read blocks (:mod:`mavpilot.mavlink.spin_wait`); 0 = block at once.
     """
 
     def __init__(self, worlds, sensor_rate_hz, ports, host: str = "127.0.0.1", speedup: float = 1.0,
                  truth_rate_hz: float = 10.0, lockstep: bool = True, duration_s: float = math.inf,
-                 log=sys.stderr, sysids: list[int] | None = None, serial: SerialPort | None = None) -> None:
+                 log=sys.stderr, sysids: list[int] | None = None, serial: SerialPort | None = None,
+                 spin_wait: int = 0) -> None:
         worlds = [worlds] if isinstance(worlds, World) else list(worlds)
         n = len(worlds)
         rates = [sensor_rate_hz] * n if isinstance(sensor_rate_hz, (int, float)) else list(sensor_rate_hz)
@@ -245,7 +251,10 @@ class PlantServer:
             raise ValueError(f"speedup must be >= 0 (0 = flat out), got {speedup!r}")
         if serial is not None and n != 1:
             raise ValueError(f"a serial plant link serves one vehicle, not {n}")
-        self.vehicles = [VehicleEndpoint(w, r, p, host, s, truth_rate_hz, serial=serial)
+        if spin_wait < 0:
+            raise ValueError(f"spin_wait must be >= 0, got {spin_wait!r}")
+        spin = spin_wait if n == 1 and serial is None else 0  # a team waits in epoll, serial in the driver
+        self.vehicles = [VehicleEndpoint(w, r, p, host, s, truth_rate_hz, serial=serial, spin_wait=spin)
                          for w, r, p, s in zip(worlds, rates, ports, sysids)]
         self.speedup, self.lockstep, self.duration_s, self.log = speedup, lockstep, duration_s, log
         self.t_us = 0

@@ -54,29 +54,60 @@ def test_a_killed_child_is_named_with_its_signal(capsys):
     assert "was killed by SIGKILL" in capsys.readouterr().err
 
 
-def test_one_vehicle_is_pinned_to_one_allowed_cpu_offset_by_instance():
+def test_auto_placement_gives_plant_and_autopilot_a_cpu_each_offset_by_instance():
+    import os
+
+    from mavpilot.sitl_launcher import SPIN_WAIT_TRIES, Placement, choose_placement
+
+    allowed = sorted(os.sched_getaffinity(0))
+    n = len(allowed)
+    p0, p1 = choose_placement("auto", 0), choose_placement("auto", 1)
+    if n == 1:
+        assert p0 == Placement(allowed[0], allowed[0], 0)  # one CPU: shared, no polling
+    else:
+        assert p0 == Placement(allowed[-1], allowed[-2], SPIN_WAIT_TRIES)
+        assert (p1.plant_cpu, p1.autopilot_cpu) == (allowed[-1 - 2 % n], allowed[-1 - 3 % n])
+        assert "spin-wait" in p0.describe()
+    assert choose_placement("none", 0) == Placement(None, None, 0)
+    assert choose_placement("none", 0).describe() == ""
+
+
+def test_explicit_cpus_and_bad_cpu_choices():
+    import os
+
+    from mavpilot.cli import CliError
+    from mavpilot.sitl_launcher import SPIN_WAIT_TRIES, Placement, choose_placement
+
+    allowed = sorted(os.sched_getaffinity(0))
+    a, b = allowed[0], allowed[-1]
+    assert choose_placement(str(a), 5) == Placement(a, a, 0)  # one CPU: polling would starve the peer
+    assert choose_placement(f"{a},{b}", 0) == Placement(a, b, SPIN_WAIT_TRIES if a != b else 0)
+    with pytest.raises(CliError, match="not one of"):
+        choose_placement("4096", 0)
+    with pytest.raises(CliError, match="not one of"):
+        choose_placement(f"{a},4096", 0)
+    for bad in ("fast", "1,2,3", "1,", ""):
+        with pytest.raises(CliError, match="auto, none, a CPU number or PLANT_CPU,AUTOPILOT_CPU"):
+            choose_placement(bad, 0)
+
+
+def test_pin_sets_each_process_affinity_and_reports_a_refusal():
     import os
     import subprocess
     import sys
 
-    from mavpilot.cli import CliError
-    from mavpilot.sitl_launcher import choose_cpu, pin
+    from mavpilot.sitl_launcher import Placement, pin
 
     allowed = sorted(os.sched_getaffinity(0))
-    assert choose_cpu("auto", 0) == allowed[-1]
-    assert choose_cpu("auto", 1) == allowed[-2 % len(allowed)]
-    assert choose_cpu("none", 0) is None
-    assert choose_cpu(str(allowed[0]), 5) == allowed[0]
-    with pytest.raises(CliError, match="not one of"):
-        choose_cpu("4096", 0)
-    with pytest.raises(CliError, match="auto, none or a CPU number"):
-        choose_cpu("fast", 0)
-    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    place = Placement(allowed[0], allowed[-1], 0)
+    kids = [subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"]) for _ in range(2)]
     try:
-        assert pin(allowed[0], [child.pid]) == allowed[0]
-        assert os.sched_getaffinity(child.pid) == {allowed[0]}
-        assert pin(None, [child.pid]) is None
+        assert pin(place, kids[0].pid, kids[1].pid) == place
+        assert os.sched_getaffinity(kids[0].pid) == {allowed[0]}
+        assert os.sched_getaffinity(kids[1].pid) == {allowed[-1]}
+        assert pin(Placement(None, None), kids[0].pid, kids[1].pid).plant_cpu is None
     finally:
-        child.kill()
-        child.wait()
-    assert pin(allowed[0], [child.pid]) is None  # the process is gone: reported, not raised
+        for k in kids:
+            k.kill()
+            k.wait()
+    assert pin(place, kids[0].pid, kids[1].pid).plant_cpu is None  # the processes are gone: reported, not raised

@@ -74,9 +74,14 @@ def open_links(outs: list[str], router: Router, sysid: int, clock, tlog_dir: str
 
 
 class SocketIO:
-    """Blocking read/write of a connected socket ``self.sock``: the simulator link's I/O."""
+    """Blocking read/write of a connected socket ``self.sock``: the simulator link's I/O.
+
+    ``spin`` (a :class:`~mavpilot.mavlink.spin_wait.SpinWait`) polls before a read
+    blocks: flat-out lockstep with the plant on another CPU.
+    """
 
     reconnects = False
+    spin = None
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -84,6 +89,8 @@ class SocketIO:
     def read(self) -> bytes:
         """What the plant sent (blocks until something arrives); ``b""`` when it closed."""
         try:
+            if self.spin is not None:
+                return self.spin.recv(self.sock)
             return self.sock.recv(65536)
         except ConnectionError:
             return b""

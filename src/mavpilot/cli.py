@@ -93,9 +93,10 @@ def _add_sitl(sub) -> None:
     p.add_argument("--sim-pty", action="store_true",
                    help="run the simulator link over a pseudo-terminal at 921600 baud (as a board's serial HIL "
                         "link) instead of TCP; one vehicle only")
-    p.add_argument("--cpu", default="auto", metavar="auto|none|N",
-                   help="one vehicle: pin the plant and the autopilot to one CPU (lockstep runs one at a time; "
-                        "auto = the last allowed CPU, offset by the instance; none = let the scheduler place them)")
+    p.add_argument("--cpu", default="auto", metavar="auto|none|N|P,A",
+                   help="one vehicle: where the plant and the autopilot run. auto = a CPU each (the last two "
+                        "allowed, offset by the instance), polling the simulator link before blocking; N = both "
+                        "on CPU N; P,A = plant on P, autopilot on A; none = let the scheduler place them")
     p.add_argument("--verbose", "-v", action="store_true", help="echo both processes' logs")
     p.set_defaults(func=_handler("mavpilot.sitl_launcher:main"))
 
@@ -133,6 +134,9 @@ def _add_autopilot(sub) -> None:
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key for ground-station links")
     p.add_argument("--flight-log", default=None, metavar="DIR",
                    help="write the full-rate flight log (sysid<N>.flight.tlog, flushed every sim second) here")
+    p.add_argument("--spin-wait", type=int, default=0, metavar="N",
+                   help="TCP simulator link: poll it up to N times (~1 us each) before a read blocks; for flat-out "
+                        "lockstep with the plant on another CPU (mavpilot sitl sets it)")
     p.set_defaults(func=_handler("mavpilot.process:main"))
 
 

@@ -29,6 +29,7 @@ import time
 from mavpilot.autopilot import Autopilot
 from mavpilot.autopilot_host import EXIT_PLANT_GONE, HostedVehicle, PlantGone, SocketIO, run_host
 from mavpilot.cli import CliError
+from mavpilot.mavlink.spin_wait import SpinWait
 from mavpilot.models import load_vehicle
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
 from mavpilot.params import ParamStore
@@ -55,11 +56,11 @@ class SimLink(SocketIO):
     sends the next sensor sample. Connecting retries for a while at start
     (the plant may still be binding); that is process start-up, not flight.
     A closed TCP link is final (the plant process ended): :meth:`read`
-    returns ``b""`` and the host reports the plant gone.
+    returns ``b""`` and the host reports the plant gone. ``spin_wait`` > 0
+    polls that many times before a read blocks (:mod:`mavpilot.mavlink.spin_wait`).
     """
 
-
-    def __init__(self, address: str, sysid: int, connect_attempts: int = 100) -> None:
+    def __init__(self, address: str, sysid: int, connect_attempts: int = 100, spin_wait: int = 0) -> None:
         kind, _, rest = address.partition(":")
         host, _, port = rest.rpartition(":")
         if kind != "tcp" or not host or not port.isdigit():
@@ -74,6 +75,7 @@ class SimLink(SocketIO):
                     raise CliError(f"cannot connect to the plant at {address}") from None
                 time.sleep(0.1)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.spin = SpinWait(spin_wait) if spin_wait > 0 else None
 
 
 
@@ -172,14 +174,16 @@ class SerialSimLink:
         self._close_port()
 
 
-def open_sim_link(address: str, sysid: int, connect_attempts: int = 100):
-    """The plant link ``address``: ``tcp:HOST:PORT`` (SITL) or ``serial:DEVICE:BAUD`` (a board)."""
+def open_sim_link(address: str, sysid: int, connect_attempts: int = 100, spin_wait: int = 0):
+    """The plant link ``address``: ``tcp:HOST:PORT`` (SITL) or ``serial:DEVICE:BAUD`` (a board).
+
+    ``spin_wait`` applies to TCP only (a serial read already waits in the driver)."""
     if address.startswith("serial:"):
         device, _, baud = address[len("serial:"):].rpartition(":")
         if not baud.isdigit():
             raise CliError(f"--sim must be serial:DEVICE:BAUD, got {address!r}")
         return SerialSimLink(device, int(baud))
-    return SimLink(address, sysid, connect_attempts)
+    return SimLink(address, sysid, connect_attempts, spin_wait)
 
 
 def main(args) -> int:
@@ -198,7 +202,9 @@ def main(args) -> int:
     outs = list(args.out)
     if args.serial:
         outs.append(f"serial:{args.serial}:{args.baud}")
-    sim = open_sim_link(args.sim, sysid)
+    if getattr(args, "spin_wait", 0) < 0:
+        raise CliError(f"--spin-wait must be >= 0, got {args.spin_wait}")
+    sim = open_sim_link(args.sim, sysid, spin_wait=getattr(args, "spin_wait", 0))
     v = HostedVehicle(ap, sim, outs, sysid, args.tlog_dir, args.signing_key,
                       flight_log_dir=getattr(args, "flight_log", None))
 

@@ -22,12 +22,15 @@ SIGKILLed child says nothing, so its signal is the reason) and exits with
 that child's code, or 1 for a killed one. Ctrl-C / SIGTERM stop both (by
 PID) and exit 0.
 
-One vehicle's plant and autopilot are pinned to one CPU (``--cpu``, by
-default the last allowed CPU, offset by the instance): in lockstep exactly
-one of them runs at a time, and handing each step across CPUs costs two
-cross-CPU wake-ups, which on a virtual machine whose idle vCPUs halt cost
-more than the step's own work (tools/bench_sitl.py prints both). A team
-is not pinned: its hosts run in parallel.
+One vehicle's plant and autopilot each get a CPU of their own (``--cpu``,
+by default the last two allowed CPUs, offset by the instance) and poll the
+simulator link a bounded number of times before a read blocks
+(:mod:`mavpilot.mavlink.spin_wait`): in lockstep they hand every step back
+and forth, and a blocking hand-over across CPUs costs a cross-CPU wake-up,
+which on a virtual machine whose idle vCPUs halt costs more than the step's
+own work (tools/bench_sitl.py prints both). Polling removes the wake-up and
+lets the autopilot's post-answer work overlap the plant's step. On one CPU
+both share it and block. A team is not pinned: its hosts run in parallel.
 
 ``--sim-pty`` runs the simulator link over a pseudo-terminal pair at
 921600 baud (the plant's ``--pty``, the autopilot's ``--sim serial:``),
@@ -141,7 +144,7 @@ SIM_PTY_BAUD = 921600
 
 def _main_single(args) -> int:
     ports = instance_ports(args.instance, args.out, default_outs=not args.no_default_outs)
-    cpu = choose_cpu(getattr(args, "cpu", "auto"), args.instance)
+    place = choose_placement(getattr(args, "cpu", "auto"), args.instance)
     p_argv, sim, workdir = plant_argv(args, args.instance, ports.sim_port), None, None
     if getattr(args, "sim_pty", False):
         # The plant creates the pty and links its board end here; the autopilot opens it.
@@ -149,18 +152,19 @@ def _main_single(args) -> int:
         link = workdir / "board"
         p_argv += ["--pty", str(link)]
         sim = f"serial:{link}:{SIM_PTY_BAUD}"
+        place.spin_wait = 0  # a serial read waits in the driver
+    spin = ["--spin-wait", str(place.spin_wait)] if place.spin_wait else []
     children: list[_Child] = []
     try:  # whatever stops start-up (Ctrl-C in it, an error) stops the children already started
-        plant = _Child("plant", p_argv, echo=args.verbose)
+        plant = _Child("plant", p_argv + spin, echo=args.verbose)
         children.append(plant)
         time.sleep(0.3)  # let the plant bind before the autopilot connects (it retries anyway)
-        ap = _Child("autopilot", autopilot_argv(args, args.instance, ports, sim), echo=args.verbose)
+        ap = _Child("autopilot", autopilot_argv(args, args.instance, ports, sim) + spin, echo=args.verbose)
         children.append(ap)
-        cpu = pin(cpu, [plant.proc.pid, ap.proc.pid])
+        place = pin(place, plant.proc.pid, ap.proc.pid)
         print(f"mavpilot sitl: {args.vehicle} instance {args.instance} (sysid {args.sysid}), "
               f"speedup {args.speedup:g}, seed {args.seed}", flush=True)
-        print(f"  plant pid {plant.proc.pid}, autopilot pid {ap.proc.pid}"
-              + (f", both on CPU {cpu}" if cpu is not None else ""), flush=True)
+        print(f"  plant pid {plant.proc.pid}, autopilot pid {ap.proc.pid}{place.describe()}", flush=True)
         print(f"  ground stations: udp 127.0.0.1:{GCS_UDP_PORT} (QGroundControl, MAVProxy "
               f"--master=udpin:0.0.0.0:{GCS_UDP_PORT}), udp 127.0.0.1:{API_UDP_PORT_BASE + args.instance} "
               f"(MAVSDK udpin://0.0.0.0:{API_UDP_PORT_BASE + args.instance}), "
@@ -177,35 +181,69 @@ def _main_single(args) -> int:
             workdir.rmdir()
 
 
-def choose_cpu(choice: str, instance: int) -> int | None:
-    """The CPU for one vehicle's plant and autopilot: ``choice`` "auto", "none" or a CPU number."""
+SPIN_WAIT_TRIES = 1000  # polls (~1 us each) before a simulator read blocks; flat-out waits take ~50-150
+
+
+@dataclass
+class Placement:
+    """Where one vehicle's two processes run: a CPU each (None = unpinned), and their spin-wait."""
+
+    plant_cpu: int | None
+    autopilot_cpu: int | None
+    spin_wait: int = 0
+
+    def describe(self) -> str:
+        if self.plant_cpu is None:
+            return ""
+        if self.plant_cpu == self.autopilot_cpu:
+            return f", both on CPU {self.plant_cpu}"
+        return (f", plant on CPU {self.plant_cpu}, autopilot on CPU {self.autopilot_cpu}"
+                f" (spin-wait {self.spin_wait})")
+
+
+def choose_placement(choice: str, instance: int) -> Placement:
+    """``--cpu`` ("auto", "none", "N" or "A,B") as a :class:`Placement` for ``instance``.
+
+    auto: with two or more CPUs the plant and the autopilot each get one (offset
+    by the instance) and poll the simulator link before blocking
+    (:mod:`mavpilot.mavlink.spin_wait`), so they overlap and no hand-over waits for
+    a wake-up; with one CPU both share it.
+    """
     if choice == "none" or not hasattr(os, "sched_setaffinity"):
-        return None
+        return Placement(None, None)
     allowed = sorted(os.sched_getaffinity(0))
+    n = len(allowed)
     if choice == "auto":
-        return allowed[-1 - instance % len(allowed)]
+        if n == 1:
+            return Placement(allowed[0], allowed[0])
+        return Placement(allowed[-1 - (2 * instance) % n], allowed[-1 - (2 * instance + 1) % n], SPIN_WAIT_TRIES)
     from mavpilot.cli import CliError
 
     try:
-        cpu = int(choice)
+        cpus = [int(c) for c in choice.split(",")]
     except ValueError:
-        raise CliError(f"--cpu must be auto, none or a CPU number, got {choice!r}") from None
-    if cpu not in allowed:
-        raise CliError(f"--cpu {cpu}: not one of this process's CPUs {allowed}")
-    return cpu
+        cpus = []
+    if len(cpus) not in (1, 2):
+        raise CliError(f"--cpu must be auto, none, a CPU number or PLANT_CPU,AUTOPILOT_CPU, got {choice!r}")
+    for cpu in cpus:
+        if cpu not in allowed:
+            raise CliError(f"--cpu {cpu}: not one of this process's CPUs {allowed}")
+    plant_cpu, ap_cpu = cpus[0], cpus[-1]
+    # Polling on a shared CPU would only keep the peer from running.
+    return Placement(plant_cpu, ap_cpu, SPIN_WAIT_TRIES if plant_cpu != ap_cpu else 0)
 
 
-def pin(cpu: int | None, pids: list[int]) -> int | None:
-    """Pin ``pids`` to ``cpu``; returns it, or None when not pinned (asked not to, or refused)."""
-    if cpu is None:
-        return None
+def pin(placement: Placement, plant_pid: int, autopilot_pid: int) -> Placement:
+    """Pin both processes as placed; returns ``placement``, or an unpinned one if refused."""
+    if placement.plant_cpu is None:
+        return placement
     try:
-        for pid in pids:
-            os.sched_setaffinity(pid, {cpu})
+        os.sched_setaffinity(plant_pid, {placement.plant_cpu})
+        os.sched_setaffinity(autopilot_pid, {placement.autopilot_cpu})
     except OSError as exc:  # e.g. a container that forbids it: run unpinned
-        print(f"mavpilot sitl: could not pin to CPU {cpu} ({exc}); running unpinned", file=sys.stderr)
-        return None
-    return cpu
+        print(f"mavpilot sitl: could not pin to CPUs ({exc}); running unpinned", file=sys.stderr)
+        return Placement(None, None, placement.spin_wait)
+    return placement
 
 
 def _describe_exit(rc: int) -> str:
