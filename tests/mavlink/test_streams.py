@@ -44,6 +44,16 @@ def test_default_rates_are_met_on_sim_time():
     assert "AUTOPILOT_VERSION" not in n
 
 
+def test_default_streams_are_staggered_heartbeat_first():
+    s = StreamService()
+    first = s.due(0, 0)
+    assert first[0] == "HEARTBEAT"
+    per_tick = [len(s.due(0, k * 20_000)) for k in range(1, 500)]
+    # Fourteen streams; started together they would all fall on one tick every second.
+    assert max(per_tick) <= 4
+    assert sum(per_tick) + len(first) == pytest.approx(sum(DEFAULT_RATES_HZ.values()) * 10, abs=len(DEFAULT_RATES_HZ))
+
+
 def test_rates_hold_with_a_tick_that_does_not_divide_the_interval():
     s = StreamService()
     n = count_over(s, 0, 9.0, tick_hz=30)  # the wing's 30 Hz loop, 33333 us periods

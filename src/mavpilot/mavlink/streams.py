@@ -90,12 +90,17 @@ class LinkStreams:
         Shortest interval a request may set (the rate cap).
     """
 
-    __slots__ = ("_default_us", "_interval_us", "_next_us", "_once", "_min_us", "_earliest_us")
+    __slots__ = ("_default_us", "_interval_us", "_next_us", "_once", "_min_us", "_earliest_us", "_phase_us")
 
     def __init__(self, defaults_us: dict[str, int], min_interval_us: int) -> None:
         self._default_us = dict(defaults_us)
         self._interval_us = dict(defaults_us)
         self._next_us: dict[str, int | None] = {n: None for n, v in defaults_us.items() if v > 0}
+        # The default streams start staggered over their interval (the first, HEARTBEAT, at
+        # once) rather than all on the link's first tick and every second after it: a tick
+        # that builds every stream is a tick the autopilot answers the plant late.
+        n = len(self._next_us)
+        self._phase_us = {name: i * defaults_us[name] // n for i, name in enumerate(self._next_us)}
         self._once: list[str] = []
         self._min_us = int(min_interval_us)
         self._earliest_us: int | None = None  # None: some stream waits for its first release
@@ -127,6 +132,7 @@ class LinkStreams:
         if interval_us == self._interval_us[name]:
             return interval_us
         self._interval_us[name] = interval_us
+        self._phase_us.pop(name, None)  # a rate asked for starts at once
         if interval_us > 0:
             self._next_us[name] = None  # release at the next due() call
             self._earliest_us = None
@@ -146,13 +152,19 @@ class LinkStreams:
 
         Releases are on each stream's grid (``next += interval``), so the
         average rate holds whatever the telemetry tick; after a time jump the
-        grid restarts at ``t_us``. One-shot requests are returned once.
+        grid restarts at ``t_us``. A default stream's first release is
+        its stagger phase after the first call. One-shot requests are
+        returned once.
         """
         out: list[str] = []
         if self._earliest_us is None or t_us + 1 >= self._earliest_us:
             earliest = None
             for name, nxt in self._next_us.items():
                 interval = self._interval_us[name]
+                if nxt is None and self._phase_us:
+                    phase = self._phase_us.pop(name, 0)
+                    if phase:
+                        nxt = self._next_us[name] = t_us + phase
                 if nxt is None or t_us + 1 >= nxt:
                     out.append(name)
                     nxt = t_us + interval if nxt is None else nxt + interval
