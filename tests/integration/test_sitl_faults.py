@@ -65,20 +65,24 @@ def test_low_battery_from_the_plant_triggers_rtl_and_shows_in_sys_status(sitl_fa
 
 
 def test_gps_glitch_in_sitl_holds_within_10_m(sitl_factory):
-    glitches = ["30:60:10:10", "40:100:25:10", "50:40:-20:10"]  # 30 s of jumps, 40-100 m
+    # 30 s of jumps, 40-100 m, from t = 60 s: the take-off (GUIDED once the pre-arm checks pass,
+    # then the seed's slow climb) takes 20-45 s of sim time depending on how fast this client answers.
+    glitches = ["60:60:10:10", "70:100:25:10", "80:40:-20:10"]
     s = sitl_factory("heli", *sum((["--gps-glitch", g] for g in glitches), []), speedup=0)
     m = connect_tcp(s)
     home = _home(m)
     ex.tune(m, "EST_GLITCH_T", 40.0)  # ride through the whole 30 s glitch (see docs/failsafes.md)
     ex.takeoff(m, 10.0)
+    t_s = ex.recv(m, ("ATTITUDE",), 10).time_boot_ms * 1e-3
+    assert t_s < 59.0, f"the take-off ended at t = {t_s:.1f} s, after the glitches began"
     hold = None
-    worst_m, worst_deg, t_s = 0.0, 0.0, 0.0
-    while t_s < 65.0:
+    worst_m, worst_deg = 0.0, 0.0
+    while t_s < 95.0:
         msg = ex.recv(m, ("SIM_STATE", "ATTITUDE"), 10)
         if msg.get_type() == "ATTITUDE":
             t_s = msg.time_boot_ms * 1e-3
             continue
-        if t_s < 29.0:
+        if t_s < 59.0:
             hold = _ne(msg, home)
             continue
         n, e = _ne(msg, home)
