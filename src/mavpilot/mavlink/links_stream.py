@@ -225,12 +225,13 @@ class TcpClientLink(_StreamLink):
 class TcpServerLink(_StreamLink):
     """``tcpin:ADDR:PORT``: accepts up to ``max_peers`` clients, each a peer.
 
-    New clients are looked for every ``accept_every_polls`` polls (a failed
-    ``accept`` is a system call; at the 50 Hz tick 5 polls are 0.1 s).
+    New clients are looked for every ``accept_every_polls`` polls, by a
+    zero-timeout ``poll`` of the listening socket (0.3 us; a failed
+    ``accept`` raises and costs ~8 times that).
     """
 
     def __init__(self, addr: Address, *, max_peers: int = 16, accepts_per_poll: int = 4,
-                 accept_every_polls: int = 5, **kw) -> None:
+                 accept_every_polls: int = 1, **kw) -> None:
         super().__init__(str(addr), **kw)
         self.max_peers = int(max_peers)
         self._accepts_per_poll = int(accepts_per_poll)
@@ -244,6 +245,8 @@ class TcpServerLink(_StreamLink):
             self._lsock.close()
             raise OSError(exc.errno, f"{addr}: {exc.strerror}") from None
         self._lsock.setblocking(False)
+        self._pending = select.poll()  # readable listener = a client waits in the backlog
+        self._pending.register(self._lsock, select.POLLIN)
         self._peers: dict[PeerId, Peer] = {}
         self._rr = 0  # round-robin start so one chatty client cannot hog the budget
 
@@ -271,7 +274,7 @@ class TcpServerLink(_StreamLink):
             self.stats.connects += 1
 
     def _poll(self, max_bytes: int, out: list) -> None:
-        if self._poll_count % self._accept_every == 1 or self._accept_every == 1:
+        if (self._accept_every == 1 or self._poll_count % self._accept_every == 1) and self._pending.poll(0):
             self._accept()
         peers = list(self._peers.values())
         if not peers:
