@@ -1,21 +1,24 @@
 #!/usr/bin/env python3
 """Benchmark ``mavpilot sitl``: lockstep speed with a ground station, and command latency.
 
-1. For each vehicle, start SITL flat out (``--speedup 0``, lockstep) with a
-   pymavlink ground station attached that reads every message, and measure
-   simulated seconds per wall second from the vehicle's ``time_boot_ms``
-   over ``--seconds`` of wall time. Median of ``--runs`` runs; the target
-   is 100x for the helicopter at its full 50 Hz control rate. Also prints
-   each process's CPU time per control step (from /proc, over the same
-   window): unlike the speed, it hardly depends on what else the machine
-   is running, so it is the number to compare between versions.
+1. For each vehicle, start SITL flat out (``--speedup 0``, lockstep, the
+   default ``--cpu auto`` placement) with a pymavlink ground station
+   attached that reads every message, and measure simulated seconds per
+   wall second from the vehicle's ``time_boot_ms`` over ``--seconds`` of
+   wall time, flying: the helicopter hovering at 10 m in GUIDED after a
+   take-off (every loop of the cascaded law running at its full 50 Hz),
+   the wing in its hand-launched flight. Median of ``--runs`` runs; the
+   target is 100x for the helicopter. Also prints each process's CPU time
+   per control step (from /proc, over the same window; it includes the
+   polling of ``--cpu auto``, so it is not the compute).
 2. Where a lockstep step goes: the same plant endpoint and hosted
    autopilot (with one ground-station link) stepped in *one* process over a
    socketpair give the compute per step with no process switch; two
    processes bouncing a HIL-sized frame over loopback TCP give the cost of
-   the two switches a lockstep step needs, across CPUs and on one CPU. On
-   a virtual machine whose idle vCPUs halt the cross-CPU round trip costs
-   more than a step's work, hence ``mavpilot sitl --cpu``.
+   the two hand-overs a lockstep step needs: blocking across CPUs, blocking
+   on one CPU, and polling across CPUs (what ``mavpilot sitl --cpu auto``
+   does). On a virtual machine whose idle vCPUs halt, the blocking
+   cross-CPU round trip costs more than a step's work.
 3. At 1x, send ``--commands`` COMMAND_LONGs (REQUEST_MESSAGE for
    AUTOPILOT_VERSION, which every autopilot answers) and print the
    command-to-ACK latency percentiles in wall milliseconds.
@@ -26,8 +29,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import os
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -37,7 +43,11 @@ from pymavlink import mavutil  # noqa: E402
 
 from mavpilot.sitl_harness import start_sitl  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent / "examples"))
+import pymavlink_flight  # noqa: E402  (the example's take-off: GUIDED, arm, NAV_TAKEOFF)
+
 MAV = mavutil.mavlink
+HOVER_ALT_M = 10.0
 
 
 def _connect(s):
@@ -69,6 +79,13 @@ def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[
     s = start_sitl(vehicle, log_dir, speedup=0)
     try:
         m = _connect(s)
+        if vehicle == "heli":
+            with contextlib.redirect_stdout(io.StringIO()):  # the example narrates its steps
+                # A long window is several minutes of flight: keep hovering through the
+                # low-battery warning instead of landing (which is cheaper to simulate).
+                pymavlink_flight.tune(m, "FS_BATT_ACT", 0)
+                pymavlink_flight.wait_prearm(m)
+                pymavlink_flight.takeoff(m, HOVER_ALT_M)
         names = {pid: ("plant" if " sitl " in f" {cmd} " or "-m sitl" in cmd else "autopilot")
                  for pid, cmd in s.child_commands().items()}
         cpu0 = None
@@ -151,35 +168,44 @@ def compute_per_step(vehicle: str, steps: int = 3000) -> float:
         gcs.close()
 
 
-def switch_round_trip_us(n: int = 5000, one_cpu: bool = False) -> float:
-    """Median wall us of a 120-byte / 60-byte exchange between two processes over loopback TCP
-    (``one_cpu``: both pinned to one CPU, as ``mavpilot sitl`` pins a vehicle's two processes)."""
+def switch_round_trip_us(n: int = 5000, mode: str = "block") -> float:
+    """Median wall us of a 120-byte / 60-byte exchange between two processes over loopback TCP.
+
+    ``mode``: "block" (each on its own CPU, blocking reads), "one-cpu" (both on one
+    CPU, blocking) or "poll" (each on its own CPU, SpinWait reads: ``--cpu auto``).
+    """
     import socket
+
+    from mavpilot.mavlink.spin_wait import SpinWait
 
     ls = socket.socket()
     ls.bind(("127.0.0.1", 0))
     ls.listen(1)
-    cpu = max(os.sched_getaffinity(0))
+    allowed = sorted(os.sched_getaffinity(0))
     old = os.sched_getaffinity(0)
-    if one_cpu:
-        os.sched_setaffinity(0, {cpu})
+    cpus = (allowed[-1], allowed[-1]) if mode == "one-cpu" else (allowed[-1], allowed[0])
+    spins = 1000 if mode == "poll" else 0
+    os.sched_setaffinity(0, {cpus[0]})
     pid = os.fork()
     if pid == 0:  # the echoing peer: no work, just the exchange
         try:
+            os.sched_setaffinity(0, {cpus[1]})
             c = socket.create_connection(ls.getsockname())
             c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            w = SpinWait(spins)
             for _ in range(n):
-                c.recv(256)
+                w.recv(c, 256)
                 c.sendall(b"a" * 60)
         finally:
             os._exit(0)
     s, _ = ls.accept()
     s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    w = SpinWait(spins)
     times = []
     for _ in range(n):
         t0 = time.perf_counter()
         s.sendall(b"s" * 120)
-        s.recv(256)
+        w.recv(s, 256)
         times.append(time.perf_counter() - t0)
     os.waitpid(pid, 0)
     s.close()
@@ -231,13 +257,15 @@ def main(argv=None) -> int:
         cpu = {k: statistics.median(c[k] for _, c in results if k in c) for k in ("plant", "autopilot")
                if any(k in c for _, c in results)}
         cpu_txt = ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
-        print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}   "
-              f"CPU us/step (median): {cpu_txt}")
+        state = f"hovering at {HOVER_ALT_M:g} m" if vehicle == "heli" else "flying"
+        print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}   ({state}; "
+              f"CPU us/step incl. polling, median: {cpu_txt})")
     print("\nwhere a lockstep step goes (CPU us per step; median of --runs)")
-    rt = statistics.median(switch_round_trip_us() for _ in range(args.runs))
-    rt1 = statistics.median(switch_round_trip_us(one_cpu=True) for _ in range(args.runs))
-    print(f"  two-process round trip with no work: {rt:.0f} us across CPUs, {rt1:.0f} us on one CPU "
-          f"(mavpilot sitl pins a vehicle's plant and autopilot to one: --cpu)")
+    rt = {mode: statistics.median(switch_round_trip_us(mode=mode) for _ in range(args.runs))
+          for mode in ("block", "one-cpu", "poll")}
+    print(f"  two-process round trip with no work: {rt['block']:.0f} us blocking across CPUs, "
+          f"{rt['one-cpu']:.0f} us blocking on one CPU, {rt['poll']:.0f} us polling across CPUs "
+          f"(mavpilot sitl --cpu auto)")
     for vehicle in args.vehicles.split(","):
         c = statistics.median(compute_per_step(vehicle) for _ in range(args.runs))
         print(f"  {vehicle:7s} compute in one process {c:6.0f} us (= {STEP_S[vehicle] * 1e6 / c:5.1f}x with free "
