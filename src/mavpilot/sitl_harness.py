@@ -48,12 +48,27 @@ def _tcp_port_free(port: int) -> bool:
     return True
 
 
+_HANDED_OUT: set[int] = set()  # instances returned in this process: their ports may not be bound yet
+
+
 def free_instance(start: int = 20, count: int = 1) -> int:
-    """An instance number N whose simulator (4560+N+i) and TCP (5760+10(N+i)) ports are free, i < count."""
+    """An instance number N whose simulator (4560+N+i) and TCP (5760+10(N+i)) ports are free, i < count.
+
+    Never one this process handed out before: a SITL started a moment ago has
+    not bound its ports yet, so they still look free.
+    """
     for n in range(start + (os.getpid() % 7) * 5, start + 400):
-        if all(_tcp_port_free(4560 + n + i) and _tcp_port_free(5760 + 10 * (n + i)) for i in range(count)):
+        ids = range(n, n + count)
+        if _HANDED_OUT.isdisjoint(ids) and all(
+                _tcp_port_free(4560 + i) and _tcp_port_free(5760 + 10 * i) for i in ids):
+            _HANDED_OUT.update(ids)
             return n
     raise RuntimeError("no free SITL instance ports")
+
+
+def release_instance(n: int, count: int = 1) -> None:
+    """Give back what :func:`free_instance` handed out (its SITL stopped)."""
+    _HANDED_OUT.difference_update(range(n, n + count))
 
 
 @dataclass
@@ -90,6 +105,7 @@ class Sitl:
             except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait()
+        release_instance(self.instance, self.count)
         return self.proc.returncode
 
     def child_pids(self) -> list[int]:

@@ -31,6 +31,10 @@ which on a virtual machine whose idle vCPUs halt costs more than the step's
 own work (tools/bench_sitl.py prints both). Polling removes the wake-up and
 lets the autopilot's post-answer work overlap the plant's step. On one CPU
 both share it and block. A team is not pinned: its hosts run in parallel.
+Several single-vehicle SITLs at once on fewer than two CPUs per vehicle
+oversubscribe the machine with polling processes: there ``--cpu none``
+lets the scheduler pair them up (two at once on this 2-CPU VM: 82x each
+unpinned, 62x each with ``auto``).
 
 ``--sim-pty`` runs the simulator link over a pseudo-terminal pair at
 921600 baud (the plant's ``--pty``, the autopilot's ``--sim serial:``),
