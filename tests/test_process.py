@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavpilot.autopilot import Autopilot
-from mavpilot.autopilot_host import HostedVehicle, PlantGone
+from mavpilot.autopilot_host import HostedVehicle, PlantGone, SocketIO
 from mavpilot.cli import CliError
 from mavpilot.mavlink import hil
 from mavpilot.models import load_vehicle
@@ -19,12 +19,9 @@ from sitl.plant_server import truth_to_msg
 from sitl.world import World
 
 
-class _Sim:
+class _Sim(SocketIO):
     def __init__(self, sock):
         self.sock, self.address = sock, "socketpair"
-
-    def close(self):
-        self.sock.close()
 
 
 def _vehicle(sysid=4):
@@ -69,7 +66,7 @@ def test_a_message_without_a_sensor_sample_runs_no_tick_and_a_closed_plant_is_re
 
 def test_bad_sim_address_and_home_are_cli_errors():
     with pytest.raises(CliError, match="tcp:HOST:PORT"):
-        SimLink("udp:127.0.0.1:4560", 1)
+        SimLink("udp:127.0.0.1:4560")
     with pytest.raises(CliError, match="LAT,LON,ALT"):
         parse_home("1,2")
     assert parse_home("10,20,30").alt_m == 30.0
@@ -109,7 +106,7 @@ def test_serial_plant_link_answers_repeats_once_feeds_battery_and_survives_an_un
 
     link = tmp_path / "board"
     master, slave = _pty_at(link)
-    sim = open_sim_link(f"serial:{link}:921600", 3)
+    sim = open_sim_link(f"serial:{link}:921600")
     assert isinstance(sim, SerialSimLink) and sim.reconnects
     ap = Autopilot(load_vehicle("heli"), None, ParamStore(), DEFAULT_HOME)
     v = HostedVehicle(ap, sim, [], 3)
@@ -153,6 +150,6 @@ def test_bad_serial_sim_addresses_are_cli_errors(tmp_path):
     from mavpilot.process import SerialSimLink, open_sim_link
 
     with pytest.raises(CliError, match="serial:DEVICE:BAUD"):
-        open_sim_link("serial:/dev/ttyX", 1)
+        open_sim_link("serial:/dev/ttyX")
     with pytest.raises(CliError, match="cannot open"):
         SerialSimLink(str(tmp_path / "missing"), 921600, retry_s=0.05, wait_s=0.1)

@@ -121,7 +121,7 @@ def compute_per_step(vehicle: str, steps: int = 3000) -> float:
     import socket
 
     from mavpilot.autopilot import Autopilot
-    from mavpilot.autopilot_host import HostedVehicle
+    from mavpilot.autopilot_host import HostedVehicle, SocketIO
     from mavpilot.models import load_vehicle
     from mavpilot.params import ParamStore
     from sitl.plant_server import VehicleEndpoint
@@ -136,11 +136,8 @@ def compute_per_step(vehicle: str, steps: int = 3000) -> float:
     ep = VehicleEndpoint(world, 1.0 / STEP_S[vehicle], 0, "127.0.0.1", 1, 10.0)
     ep.sock = plant_sock
 
-    class _Sim:
+    class _Sim(SocketIO):
         sock, address = ap_sock, "socketpair"
-
-        def close(self):
-            ap_sock.close()
 
     hv = HostedVehicle(Autopilot(v, None, ParamStore(), world.home), _Sim(),
                        [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"], 1)

@@ -105,16 +105,6 @@ class SocketIO:
         self.sock.close()
 
 
-class _SocketSim(SocketIO):
-    """Adapts a bare ``sim.sock`` (a connected socket) to the simulator-link interface."""
-
-    def __init__(self, sim) -> None:
-        self._sim, self.sock, self.address = sim, sim.sock, getattr(sim, "address", "socket")
-
-    def close(self) -> None:
-        self._sim.close()
-
-
 class HostedVehicle:
     """One autopilot, its ground-station interface and its simulator link.
 
@@ -125,7 +115,7 @@ class HostedVehicle:
         Has ``read()`` (bytes, ``b""`` = hung up), ``write(bytes)``,
         ``fileno()``, ``address``, ``close()`` and ``reconnects`` (True:
         ``reopen()`` after a hang-up, as :class:`mavpilot.process.SerialSimLink`);
-        or just ``sock`` (a connected socket) and ``address``.
+        a :class:`SocketIO` with ``sock`` and ``address`` set is one.
     outs : list of str
         Ground-station link addresses.
     sysid : int
@@ -138,7 +128,7 @@ class HostedVehicle:
                  tlog_dir: str | None = None, signing_key: str | None = None, tag: str = "",
                  flight_log_dir: str | None = None) -> None:
         self.ap, self.sysid = autopilot, sysid
-        self.sim = sim if hasattr(sim, "read") else _SocketSim(sim)
+        self.sim = sim
         self.router = Router(sysid, 1)
         self.tlogs = open_links(outs, self.router, sysid, self.now_us, tlog_dir, signing_key, tag)
         self.gcs = GcsInterface(autopilot, self.router, sysid)
@@ -269,7 +259,7 @@ def build_vehicle(member: dict, params_file: str | None, tlog_dir: str | None, s
         raise CliError(f"sysid {sysid}: {exc}") from None
     if params_file:
         params.load(params_file, strict=False)
-    sim = sim_factory(member["sim"], sysid)
+    sim = sim_factory(member["sim"])
     tag = f"sysid{sysid}_"
     return HostedVehicle(ap, sim, list(member.get("outs", [])), sysid, tlog_dir, signing_key, tag,
                          flight_log_dir=flight_log_dir)
@@ -292,7 +282,7 @@ def main(argv=None) -> int:
         spec = json.loads(Path(args.spec).read_text())
         for m in spec["members"]:
             vehicles.append(build_vehicle(m, spec.get("params"), spec.get("tlog_dir"), spec.get("signing_key"),
-                                          lambda addr, sysid: open_sim_link(addr, sysid, connect_attempts=600),
+                                          lambda addr: open_sim_link(addr, connect_attempts=600),
                                           spec.get("flight_log_dir")))
     except (CliError, VehicleFileError, ParamError, KeyError, OSError, ValueError) as exc:
         print(f"autopilot host: error: {exc}", file=sys.stderr, flush=True)

@@ -60,7 +60,7 @@ class SimLink(SocketIO):
     polls that many times before a read blocks (:mod:`mavpilot.mavlink.spin_wait`).
     """
 
-    def __init__(self, address: str, sysid: int, connect_attempts: int = 100, spin_wait: int = 0) -> None:
+    def __init__(self, address: str, connect_attempts: int = 100, spin_wait: int = 0) -> None:
         kind, _, rest = address.partition(":")
         host, _, port = rest.rpartition(":")
         if kind != "tcp" or not host or not port.isdigit():
@@ -174,7 +174,7 @@ class SerialSimLink:
         self._close_port()
 
 
-def open_sim_link(address: str, sysid: int, connect_attempts: int = 100, spin_wait: int = 0):
+def open_sim_link(address: str, connect_attempts: int = 100, spin_wait: int = 0):
     """The plant link ``address``: ``tcp:HOST:PORT`` (SITL) or ``serial:DEVICE:BAUD`` (a board).
 
     ``spin_wait`` applies to TCP only (a serial read already waits in the driver)."""
@@ -183,7 +183,7 @@ def open_sim_link(address: str, sysid: int, connect_attempts: int = 100, spin_wa
         if not baud.isdigit():
             raise CliError(f"--sim must be serial:DEVICE:BAUD, got {address!r}")
         return SerialSimLink(device, int(baud))
-    return SimLink(address, sysid, connect_attempts, spin_wait)
+    return SimLink(address, connect_attempts, spin_wait)
 
 
 def main(args) -> int:
@@ -204,7 +204,7 @@ def main(args) -> int:
         outs.append(f"serial:{args.serial}:{args.baud}")
     if getattr(args, "spin_wait", 0) < 0:
         raise CliError(f"--spin-wait must be >= 0, got {args.spin_wait}")
-    sim = open_sim_link(args.sim, sysid, spin_wait=getattr(args, "spin_wait", 0))
+    sim = open_sim_link(args.sim, spin_wait=getattr(args, "spin_wait", 0))
     v = HostedVehicle(ap, sim, outs, sysid, args.tlog_dir, args.signing_key,
                       flight_log_dir=getattr(args, "flight_log", None))
 
