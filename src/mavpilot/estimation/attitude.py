@@ -295,12 +295,7 @@ class AttitudeFilter:
         w, x, y, z = self.q
         if wn != 0.0 or we != 0.0:
             # R^T (wn, we, 0) uses the first two rows of R.
-            r00 = 1.0 - 2.0 * (y * y + z * z)
-            r01 = 2.0 * (x * y - w * z)
-            r02 = 2.0 * (x * z + w * y)
-            r10 = 2.0 * (x * y + w * z)
-            r11 = 1.0 - 2.0 * (x * x + z * z)
-            r12 = 2.0 * (y * z - w * x)
+            r00, r01, r02, r10, r11, r12 = quat_to_dcm(self.q)[:6]
             lim = self.bias_max_rad_s
             b = (self.bias[0] + r00 * wn + r10 * we,
                  self.bias[1] + r01 * wn + r11 * we,
