@@ -27,7 +27,7 @@ def test_observer_recovers_flapping_and_gyro_state(heli_sim):
     law = sim.law
     # after the run the handed estimate (x_u_hat at the last tick) tracks the truth
     truth = out["x"][-1][[6, 7, 10]]
-    assert np.abs(law._xu_last - truth).max() < 1e-3
+    assert np.abs(law.unmeasured_estimate - truth).max() < 1e-3
 
 
 def test_attitude_only_holds_attitude_and_altitude(heli_sim):

@@ -140,7 +140,7 @@ class LqgLaw(Law):
         self._att_only = False
         self._last_us: int | None = None
         self._need_reset = True
-        self._xu_last = np.zeros(3)
+        self._est_in: tuple | None = None  # (observer z, measured x) of the last tick
         self.redesign()
         params.subscribe(self._on_param, "HLQG_")
         params.subscribe(self._on_param, "HELI_S")
@@ -148,6 +148,14 @@ class LqgLaw(Law):
     @classmethod
     def param_defs(cls, vehicle):
         return hc.param_table(vehicle, "lqg", _ROWS)
+
+    @property
+    def unmeasured_estimate(self) -> np.ndarray:
+        """The observer's (a_s, b_s, r_fb) at the last full-state tick (rad, rad, rad/s); zeros before one."""
+        if self._est_in is None:
+            return np.zeros(3)
+        z, xm = self._est_in
+        return z + self.main.L @ xm
 
     @property
     def base_rate_hz(self) -> float:
@@ -241,7 +249,7 @@ class LqgLaw(Law):
                             self._r_ref(e[2], setpoint.yaw_rad, setpoint.yaw_rate_rad_s, dt)))
             if self._att_only:  # back from the fall-back: restart the observer from its r_fb
                 rt.set_estimate(xm, np.array((0.0, 0.0, self.fb_yaw.estimate(w[2])[0])))
-            self._xu_last = rt.estimate(xm)
+            self._est_in = (rt.z, xm)  # z is replaced below, not updated in place
             u = rt.Km @ xm + rt.Fz @ rt.z + rt.G @ ref
             np.clip(u, self._lo, self._hi, out=u)
             rt.z = rt.Az @ rt.z + rt.Bzm @ xm + rt.Bzu @ u
