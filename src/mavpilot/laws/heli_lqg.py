@@ -118,8 +118,9 @@ class _Runtime:
     def set_estimate(self, xm: np.ndarray, xu_hat: np.ndarray) -> None:
         self.z = xu_hat - self.L @ xm
 
-    def estimate(self, xm: np.ndarray) -> np.ndarray:
-        return self.z + self.L @ xm
+    def estimate(self, xm: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
+        """x_u_hat = z + L x_m (``z``: an earlier observer state, default the current one)."""
+        return (self.z if z is None else z) + self.L @ xm
 
 
 class LqgLaw(Law):
@@ -155,7 +156,7 @@ class LqgLaw(Law):
         if self._est_in is None:
             return np.zeros(3)
         z, xm = self._est_in
-        return z + self.main.L @ xm
+        return self.main.estimate(xm, z)
 
     @property
     def base_rate_hz(self) -> float:
