@@ -121,20 +121,24 @@ class Sitl:
         return {int(r[0]): (r[1] if len(r) > 1 else "") for r in rows}
 
 
+def _launch(vehicle: str, instance: int, gcs_port: int, speedup: float, seed: int, args: list[str],
+            log_path: Path) -> subprocess.Popen:
+    """``mavpilot sitl`` for a test: no default outs, verbose, its output in ``log_path``."""
+    argv = [sys.executable, "-m", "mavpilot.cli", "sitl", "--vehicle", vehicle, "--instance", str(instance),
+            "--speedup", str(speedup), "--seed", str(seed), "--no-default-outs", "-v",
+            "--out", f"udpout:127.0.0.1:{gcs_port}", *args]
+    with open(log_path, "w") as log:  # the child keeps its own descriptor
+        return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+
 def start_sitl(vehicle: str, tmp_path: Path, *extra: str, speedup: float = 0.0,
                n_extra_outs: int = 0, seed: int = 1) -> Sitl:
     instance = free_instance()
     gcs_port = free_udp_port()
     extra_ports = [free_udp_port() for _ in range(n_extra_outs)]
     log_path = tmp_path / f"sitl_{vehicle}_{instance}.log"
-    argv = [sys.executable, "-m", "mavpilot.cli", "sitl", "--vehicle", vehicle, "--instance", str(instance),
-            "--speedup", str(speedup), "--seed", str(seed), "--no-default-outs", "-v",
-            "--out", f"udpout:127.0.0.1:{gcs_port}"]
-    for p in extra_ports:
-        argv += ["--out", f"udpout:127.0.0.1:{p}"]
-    argv += list(extra)
-    log = open(log_path, "w")
-    proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    args = [a for p in extra_ports for a in ("--out", f"udpout:127.0.0.1:{p}")] + list(extra)
+    proc = _launch(vehicle, instance, gcs_port, speedup, seed, args, log_path)
     return Sitl(proc, vehicle, instance, gcs_port, extra_ports, log_path)
 
 
@@ -151,15 +155,10 @@ def start_team(tmp_path: Path, *extra: str, count: int | None = None, team: str 
     instance = free_instance(count=n)
     gcs_port = free_udp_port()
     log_path = tmp_path / f"sitl_team_{instance}.log"
-    argv = [sys.executable, "-m", "mavpilot.cli", "sitl", "--vehicle", vehicle, "--instance", str(instance),
-            "--speedup", str(speedup), "--seed", str(seed), "--no-default-outs", "-v",
-            "--out", f"udpout:127.0.0.1:{gcs_port}"]
-    argv += ["--team", str(team)] if team is not None else ["--count", str(count)]
+    args = ["--team", str(team)] if team is not None else ["--count", str(count)]
     if hosts:
-        argv += ["--hosts", str(hosts)]
-    argv += list(extra)
-    log = open(log_path, "w")
-    proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        args += ["--hosts", str(hosts)]
+    proc = _launch(vehicle, instance, gcs_port, speedup, seed, args + list(extra), log_path)
     return Sitl(proc, vehicle, instance, gcs_port, [], log_path, count=n)
 
 
