@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import math
 import os
 import statistics
 import sys
@@ -73,9 +74,26 @@ def _cpu_s(pids: list[int]) -> dict[int, float]:
     return out
 
 
-def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[str, float]]:
-    """(simulated s per wall s, {process: CPU us per control step}), with a ground station
-    reading everything and heartbeating."""
+def _latest_boot_ms(m) -> int | None:
+    """Read what is queued; the last time_boot_ms in it (the vehicle's clock now)."""
+    boot = None
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        msg = m.recv_match(blocking=False)
+        if msg is None:
+            if boot is not None:
+                return boot
+            time.sleep(0.0005)
+        elif hasattr(msg, "time_boot_ms"):
+            boot = msg.time_boot_ms
+    return boot
+
+
+def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[str, float], float]:
+    """(simulated s per wall s, {process: CPU us per control step}, the speed with nobody
+    reading): first ``seconds`` with a ground station reading everything and heartbeating,
+    then ``seconds`` in which it reads nothing (the telemetry is still sent; the kernel
+    drops what overflows), which is the speed without the client's share of the CPUs."""
     s = start_sitl(vehicle, log_dir, speedup=0)
     try:
         m = _connect(s)
@@ -111,7 +129,11 @@ def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[
         cpu1 = _cpu_s(list(names))
         steps = max(1.0, (boot_ms - t_first[0]) / 1000.0 / STEP_S.get(vehicle, 1 / 50))
         per_step = {names[p]: (cpu1[p] - cpu0[p]) / steps * 1e6 for p in names}
-        return (boot_ms - t_first[0]) / 1000.0 / wall, per_step
+        b0, t0 = _latest_boot_ms(m), time.monotonic()
+        time.sleep(seconds)
+        b1 = _latest_boot_ms(m)
+        unread = (b1 - b0) / 1000.0 / (time.monotonic() - t0) if b0 is not None and b1 is not None else math.nan
+        return (boot_ms - t_first[0]) / 1000.0 / wall, per_step, unread
     finally:
         s.stop()
 
@@ -249,14 +271,15 @@ def main(argv=None) -> int:
     print(f"  ({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} before the runs)")
     for vehicle in args.vehicles.split(","):
         results = [speed_run(vehicle, args.seconds, log_dir) for _ in range(args.runs)]
-        ratios = [r for r, _ in results]
+        ratios = [r for r, _, _ in results]
         runs = ", ".join(f"{r:.1f}" for r in ratios)
-        cpu = {k: statistics.median(c[k] for _, c in results if k in c) for k in ("plant", "autopilot")
-               if any(k in c for _, c in results)}
+        cpu = {k: statistics.median(c[k] for _, c, _ in results if k in c) for k in ("plant", "autopilot")
+               if any(k in c for _, c, _ in results)}
         cpu_txt = ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
         state = f"hovering at {HOVER_ALT_M:g} m" if vehicle == "heli" else "flying"
         print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}   ({state}; "
               f"CPU us/step incl. polling, median: {cpu_txt})")
+        print(f"  {'':7s} with the GCS reading nothing: median {statistics.median(u for _, _, u in results):6.1f}x")
     print("\nwhere a lockstep step goes (CPU us per step; median of --runs)")
     rt = {mode: statistics.median(switch_round_trip_us(mode=mode) for _ in range(args.runs))
           for mode in ("block", "one-cpu", "poll")}
