@@ -341,6 +341,13 @@ class ElevonPlant:
             keep = np.union1d(keep, more)
         return control.ss(self.Ac[np.ix_(keep, keep)], self.Bc[keep, j:j + 1], self.C[i:i + 1, keep], 0)
 
+    def translate_ned(self, dn_m: float, de_m: float, dd_m: float) -> None:
+        """Move the vehicle by (dn, de, dd) m NED, nothing else changed (see World.coast)."""
+        self._ne[0] += float(dn_m)
+        self._ne[1] += float(de_m)
+        self._h_extra -= float(dd_m)
+        self._truth = None
+
     @property
     def pos_ned_tuple(self) -> tuple[float, float, float]:
         """Position NED (m), without building a TruthState."""

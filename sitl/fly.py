@@ -5,7 +5,11 @@ runs is fed sensor samples from :class:`sitl.world.World` in lockstep on
 simulation time; truth is used only for scoring. Before the scenario
 starts the autopilot runs for ``PRIME_S`` seconds with the plant frozen,
 as a real autopilot boots and aligns before take-off, so its estimator has
-converged and has a GPS fix when the scenario's first request arrives.
+converged and has a GPS fix when the scenario's first request arrives. A
+vehicle that starts moving (a wing launched in flight) coasts through the
+boot along its velocity instead, from where it would have been ``PRIME_S``
+earlier, so it reaches the scenario's start point at t = 0 and its GPS
+position moves as its GPS velocity says.
 """
 
 from __future__ import annotations
@@ -123,8 +127,10 @@ def fly(
 
 def _run(tick, world, ap, rec, script, prime_steps, n_steps, dt_s, kick_body_m_s, reached, messages) -> None:
     next_action = 0
+    world.coast(-prime_steps * dt_s)
     for k in range(prime_steps):
         tick(k, step_plant=False)
+        world.coast(dt_s)
     if kick_body_m_s is not None:
         world.plant.kick_velocity_body(kick_body_m_s)
     for k in range(n_steps):

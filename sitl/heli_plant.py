@@ -135,6 +135,13 @@ class HeliPlant:
             self._x[i] += float(dv)
         self._truth = None
 
+    def translate_ned(self, dn_m: float, de_m: float, dd_m: float) -> None:
+        """Move the vehicle by (dn, de, dd) m NED, nothing else changed (see World.coast)."""
+        self._pos[0] += float(dn_m)
+        self._pos[1] += float(de_m)
+        self._pos[2] += float(dd_m)
+        self._truth = None
+
     # -- discretisation ---------------------------------------------------
     def discrete(self, h_s: float) -> np.ndarray:
         """[Ad | Bd] (9 x 18) for a ZOH step of ``h_s`` seconds (cached per step size)."""

@@ -92,6 +92,19 @@ class World:
         p.step(controls, armed, dt, w)
         self.battery.step(controls, armed, dt)
 
+    def coast(self, dt_s: float) -> None:
+        """Carry the vehicle ``dt_s`` seconds (negative: back) along its ground velocity, dynamics,
+        clock, wind and battery held.
+
+        ``mavpilot fly`` boots the autopilot on a frozen plant; for a vehicle that starts
+        moving (a wing launched in flight) a frozen position under a moving GPS velocity
+        would mislead its estimator, so the boot coasts instead (see sitl.fly).
+        """
+        v = self.plant.truth.vel_ned_m_s
+        dt = float(dt_s)
+        if math.isfinite(dt) and dt != 0.0 and np.any(v != 0.0):
+            self.plant.translate_ned(*(v * dt).tolist())
+
     def battery_reading(self) -> BatteryReading:
         """Terminal voltage, current and state of charge now."""
         return self.battery.reading()

@@ -84,6 +84,17 @@ def test_elevon_field_set_flies_the_field_mission():
     assert m["waypoints_reached"] == m["waypoints_total"] == 6
 
 
+def test_a_wing_launched_in_flight_boots_without_a_position_error():
+    # The boot (PRIME_S on a frozen plant) used to leave the estimate ~60 m ahead of a wing
+    # flying at 20.7 m/s until a GPS reset 7 s into the scenario; it coasts through the boot now.
+    r = fly("elevon", None, "geofence", duration_s=10.0, seed=1)
+    rec = r.recorder
+    n = rec.n
+    err = np.linalg.norm(rec.pos_est[:n, :2] - rec.pos_true[:n, :2], axis=1)
+    assert err.max() < 3.0, err.max()
+    assert np.linalg.norm(rec.pos_true[0, :2]) < 1.0  # the scenario starts where it says
+
+
 def test_elevon_designed_set_is_stable_on_the_same_mission():
     r = fly("elevon", "designed", "waypoints", seed=1)
     m = r.metrics

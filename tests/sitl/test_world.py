@@ -51,6 +51,21 @@ def test_elevon_world_flies_in_turbulence_with_a_pitot():
     assert t.pos_ned_m[0] > 150.0
 
 
+def test_coast_carries_a_flying_wing_along_its_velocity_and_nothing_else():
+    w = World(WING, start={"airborne": True, "alt_m": 120.0}, seed=1)
+    before = w.truth
+    w.coast(-3.0)
+    after = w.truth
+    np.testing.assert_allclose(after.pos_ned_m, before.pos_ned_m - 3.0 * before.vel_ned_m_s, atol=1e-9)
+    np.testing.assert_array_equal(after.vel_ned_m_s, before.vel_ned_m_s)
+    np.testing.assert_array_equal(after.euler_rad, before.euler_rad)
+    assert after.timestamp_us == before.timestamp_us
+    heli = World(HELI, seed=1)  # at rest on the ground: nothing to carry
+    p0 = heli.truth.pos_ned_m.copy()
+    heli.coast(5.0)
+    np.testing.assert_array_equal(heli.truth.pos_ned_m, p0)
+
+
 def test_bad_options_raise():
     with pytest.raises(ValueError, match="unknown sensor option"):
         World(HELI, sensors={"gyro": 1})
