@@ -225,17 +225,15 @@ class TcpClientLink(_StreamLink):
 class TcpServerLink(_StreamLink):
     """``tcpin:ADDR:PORT``: accepts up to ``max_peers`` clients, each a peer.
 
-    New clients are looked for every ``accept_every_polls`` polls, by a
-    zero-timeout ``poll`` of the listening socket (0.3 us; a failed
-    ``accept`` raises and costs ~8 times that).
+    New clients are looked for on every poll, by a zero-timeout ``poll`` of
+    the listening socket (0.3 us; a failed ``accept`` raises and costs ~8
+    times that).
     """
 
-    def __init__(self, addr: Address, *, max_peers: int = 16, accepts_per_poll: int = 4,
-                 accept_every_polls: int = 1, **kw) -> None:
+    def __init__(self, addr: Address, *, max_peers: int = 16, accepts_per_poll: int = 4, **kw) -> None:
         super().__init__(str(addr), **kw)
         self.max_peers = int(max_peers)
         self._accepts_per_poll = int(accepts_per_poll)
-        self._accept_every = max(1, int(accept_every_polls))
         self._lsock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self._lsock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -274,7 +272,7 @@ class TcpServerLink(_StreamLink):
             self.stats.connects += 1
 
     def _poll(self, max_bytes: int, out: list) -> None:
-        if (self._accept_every == 1 or self._poll_count % self._accept_every == 1) and self._pending.poll(0):
+        if self._pending.poll(0):
             self._accept()
         peers = list(self._peers.values())
         if not peers:
