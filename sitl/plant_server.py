@@ -80,7 +80,7 @@ class VehicleEndpoint:
         self.reader = hil.FrameReader()
         self.serial = serial
         self.sock = None  # a TCP socket, or the SerialPort
-        self.spin = SpinWait(spin_wait) if spin_wait > 0 else None  # TCP: poll before blocking
+        self.spin = SpinWait(spin_wait)  # TCP: poll before blocking (0: block at once)
         self.listener: socket.socket | None = None
         self.k = 0  # steps done
         self.frame = b""  # the packed messages of step k, ready to send
@@ -127,7 +127,7 @@ class VehicleEndpoint:
         if self.serial is not None:
             return self._recv_serial(resend)
         try:
-            data = self.spin.recv(self.sock) if self.spin is not None else self.sock.recv(65536)
+            data = self.spin.recv(self.sock)
         except ConnectionError:
             data = b""
         if not data:

@@ -39,6 +39,7 @@ from mavpilot.mavlink import hil
 from mavpilot.mavlink.gcs import GcsInterface
 from mavpilot.mavlink.links import open_link
 from mavpilot.mavlink.router import Router
+from mavpilot.mavlink.spin_wait import SpinWait
 from mavpilot.mavlink.tlog import TlogWriter
 from mavpilot.models import VehicleFileError, load_vehicle
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
@@ -77,11 +78,12 @@ class SocketIO:
     """Blocking read/write of a connected socket ``self.sock``: the simulator link's I/O.
 
     ``spin`` (a :class:`~mavpilot.mavlink.spin_wait.SpinWait`) polls before a read
-    blocks: flat-out lockstep with the plant on another CPU.
+    blocks: flat-out lockstep with the plant on another CPU. The default, a
+    budget of 0, blocks at once and keeps no state, so it can be shared.
     """
 
     reconnects = False
-    spin = None
+    spin = SpinWait(0)
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -89,9 +91,7 @@ class SocketIO:
     def read(self) -> bytes:
         """What the plant sent (blocks until something arrives); ``b""`` when it closed."""
         try:
-            if self.spin is not None:
-                return self.spin.recv(self.sock)
-            return self.sock.recv(65536)
+            return self.spin.recv(self.sock)
         except ConnectionError:
             return b""
 

@@ -75,7 +75,7 @@ class SimLink(SocketIO):
                     raise CliError(f"cannot connect to the plant at {address}") from None
                 time.sleep(0.1)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.spin = SpinWait(spin_wait) if spin_wait > 0 else None
+        self.spin = SpinWait(spin_wait)
 
 
 
