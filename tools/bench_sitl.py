@@ -196,6 +196,7 @@ def switch_round_trip_us(n: int = 5000, mode: str = "block") -> float:
     import socket
 
     from mavpilot.mavlink.spin_wait import SpinWait
+    from mavpilot.sitl_launcher import SPIN_WAIT_TRIES
 
     ls = socket.socket()
     ls.bind(("127.0.0.1", 0))
@@ -203,7 +204,7 @@ def switch_round_trip_us(n: int = 5000, mode: str = "block") -> float:
     allowed = sorted(os.sched_getaffinity(0))
     old = os.sched_getaffinity(0)
     cpus = (allowed[-1], allowed[-1]) if mode == "one-cpu" else (allowed[-1], allowed[0])
-    spins = 1000 if mode == "poll" else 0
+    spins = SPIN_WAIT_TRIES if mode == "poll" else 0
     os.sched_setaffinity(0, {cpus[0]})
     pid = os.fork()
     if pid == 0:  # the echoing peer: no work, just the exchange

@@ -27,21 +27,11 @@ def test_data_already_there_is_taken_by_polling(pair):
 def test_a_wait_longer_than_the_budget_blocks_and_halves_it(pair):
     a, b = pair
     w = SpinWait(64)
-    go = threading.Event()
-
-    def late_sender():
-        go.wait()
-        b.sendall(b"late")
-
-    t = threading.Thread(target=late_sender)
-    t.start()
-    try:
-        # No data during the polls: the receive must fall through to the blocking one,
-        # which returns what the sender writes only after we release it.
-        threading.Timer(0.05, go.set).start()
-        assert w.recv(a) == b"late"
-    finally:
-        t.join()
+    # No data during the 64 polls (~64 us): the receive falls through to the blocking one.
+    sender = threading.Timer(0.05, b.sendall, args=(b"late",))
+    sender.start()
+    assert w.recv(a) == b"late"
+    sender.join()
     assert (w.spun, w.blocked, w.budget) == (0, 1, 32)
 
 
