@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from mavpilot.formation.separation import closest_approach_m
+from mavpilot.formation.separation import closest_approach_m, paired_points
 
 
 def _cross_2d(a: np.ndarray, b: np.ndarray) -> float:
@@ -72,14 +72,7 @@ def plan_layers(launch_ned_m, slot_ned_m, leader_ned_m, clear_m: float) -> np.nd
     -------
     numpy.ndarray of int, shape (n,)
     """
-    launch = np.asarray(launch_ned_m, float).reshape(-1, 3)
-    slots = np.asarray(slot_ned_m, float).reshape(-1, 3)
-    if launch.shape != slots.shape:
-        raise ValueError(f"launch {launch.shape} and slot {slots.shape} positions differ in shape")
-    if not (math.isfinite(clear_m) and clear_m > 0):
-        raise ValueError(f"clear_m must be a positive number of metres, got {clear_m!r}")
-    if not (np.all(np.isfinite(launch)) and np.all(np.isfinite(slots))):
-        raise ValueError("launch or slot positions contain NaN or infinite values")
+    launch, slots = paired_points(launch_ned_m, slot_ned_m, "launch_ned_m", "slot_ned_m", clear_m, "clear_m")
     layers = np.zeros(len(launch), dtype=int)
     for i in range(len(launch)):
         taken = set()

@@ -41,6 +41,20 @@ _SCALES = (1.0, 0.75, 0.5, 0.25)
 _RING_RAD = np.radians(np.arange(0.0, 360.0, 45.0))
 
 
+def paired_points(a, b, a_name: str, b_name: str, dist_m: float, dist_name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``a``, ``b`` as (n, 3) float arrays, checked: same shape, all finite, and ``dist_m``
+    a positive distance; ValueError naming the argument otherwise."""
+    a = np.asarray(a, dtype=float).reshape(-1, 3)
+    b = np.asarray(b, dtype=float).reshape(-1, 3)
+    if a.shape != b.shape:
+        raise ValueError(f"{a_name} {a.shape} and {b_name} {b.shape} differ in shape")
+    if not (math.isfinite(dist_m) and dist_m > 0):
+        raise ValueError(f"{dist_name} must be a positive number of metres, got {dist_m!r}")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError(f"{a_name} or {b_name} contain NaN or infinite values")
+    return a, b
+
+
 def closest_approach_m(a0, a1, b0, b1) -> np.ndarray:
     """Smallest distance between points moving linearly a0->a1 and b0->b1 over the same interval.
 
@@ -139,14 +153,7 @@ def plan_separated(pos_m, goal_m, min_sep_m: float, obstacles_m=None, evade_m: f
     limited : numpy.ndarray of bool, shape (n,)
         True where the end point is not the goal (held, shortened or turned).
     """
-    pos = np.asarray(pos_m, dtype=float).reshape(-1, 3)
-    goal = np.asarray(goal_m, dtype=float).reshape(-1, 3)
-    if pos.shape != goal.shape:
-        raise ValueError(f"pos_m {pos.shape} and goal_m {goal.shape} differ in shape")
-    if not (math.isfinite(min_sep_m) and min_sep_m > 0):
-        raise ValueError(f"min_sep_m must be a positive number of metres, got {min_sep_m!r}")
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(goal))):
-        raise ValueError("positions or goals contain NaN or infinite values")
+    pos, goal = paired_points(pos_m, goal_m, "pos_m", "goal_m", min_sep_m, "min_sep_m")
     obs = np.zeros((0, 2, 3)) if obstacles_m is None else np.asarray(obstacles_m, float).reshape(-1, 2, 3)
     n = pos.shape[0]
     end = pos.copy()
