@@ -12,8 +12,8 @@ class _Log:
     def __init__(self):
         self.rows = []
 
-    def log_tick(self, t_us, state, controls, injection, truth):
-        self.rows.append((t_us, controls.controls.copy(), injection, truth))
+    def log_tick(self, t_us, state, controls, injection, truth, sensor):
+        self.rows.append((t_us, controls.controls.copy(), injection, truth, sensor))
 
 
 def test_autopilot_declares_sid_params_and_logs_every_tick():
@@ -32,6 +32,7 @@ def test_autopilot_declares_sid_params_and_logs_every_tick():
         ap.on_sensor(imu, truth="T")
         ap.post_tick()
     assert len(log.rows) == 150 and log.rows[-1][3] == "T" and log.rows[-1][2] is None
+    assert log.rows[-1][4].timestamp_us == log.rows[-1][0]  # the raw sample the tick ran on
     ap.arm(True, force=True)
     ap.params.set("SID_TYPE", 1)
     ap.params.set("SID_CHAN", 3)

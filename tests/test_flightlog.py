@@ -7,7 +7,7 @@ from pymavlink import mavutil
 
 from mavpilot.flightlog import FlightLogWriter
 from mavpilot.sysid.logread import read_log
-from mavpilot.topics import ActuatorControls, VehicleState
+from mavpilot.topics import ActuatorControls, SensorSample, VehicleState
 
 
 def _state(k):
@@ -38,6 +38,28 @@ def test_round_trip_with_logread(tmp_path):
     assert np.all(np.isnan(d.injection[:100])) and np.all(d.injection_chan[:100] == -1)
     np.testing.assert_allclose(np.abs(d.injection[100:]), 0.05, atol=1e-7)
     assert np.all(d.injection_chan[100:] == 1)
+
+
+def test_raw_sensor_logged_as_highres_imu_and_read_as_gyro(tmp_path):
+    """The sample a tick ran on goes in as HIGHRES_IMU; logread's gyro_* are its gyro (the
+    estimator's p q r stay in ATTITUDE); a log without it reads NaN there."""
+    path = tmp_path / "imu.tlog"
+    with FlightLogWriter(path, source_system=7) as w:
+        for k in range(100):
+            t_us = k * 20000
+            g = np.array([0.01 * k, -0.02, 0.3 + 0.001 * k])
+            s = SensorSample(t_us, g, np.array([0.1, 0.2, -9.8]), np.array([0.2, 0.0, 0.4]), 120.0)
+            w.log_tick(t_us, _state(k), ActuatorControls(t_us, np.zeros(4), True), sensor=s)
+    m = mavutil.mavlink_connection(str(path))
+    imu = m.recv_match(type="HIGHRES_IMU")
+    assert imu.time_usec == 0 and imu.zacc == pytest.approx(-9.8) and imu.pressure_alt == pytest.approx(120.0)
+    assert imu.abs_pressure == pytest.approx(1013.25 * (1 - 2.25577e-5 * 120.0) ** 5.25588, rel=1e-6)
+    d = read_log(path, 50.0, ["a", "b", "c", "d"])
+    np.testing.assert_allclose(d.outputs["gyro_p"], 0.01 * np.arange(100), atol=1e-6)
+    np.testing.assert_allclose(d.outputs["gyro_r"], 0.3 + 0.001 * np.arange(100), atol=1e-6)
+    np.testing.assert_allclose(d.outputs["p"], [0.1 * np.cos(k * 0.02) for k in range(100)], atol=1e-6)
+    d0 = read_log(_write(tmp_path / "f.tlog"), 50.0, ["a", "b", "c", "d"])
+    assert np.all(np.isnan(d0.outputs["gyro_q"]))
 
 
 def test_read_by_mavutil_and_mavlogdump(tmp_path):

@@ -116,7 +116,7 @@ class Autopilot:
         self.battery: BatteryStatus | None = None  # latest reading (telemetry and the commander)
         self.battery_current_a = float("nan")
         self._gps_pending: list[GpsSample] = []
-        self._post: tuple | None = None  # (t_us, state, controls, injection, truth) of the last on_sensor
+        self._post: tuple | None = None  # (t_us, state, controls, injection, truth, sample) of the last on_sensor
 
     def attach_flight_log(self, flight_log) -> None:
         """Log every following tick to ``flight_log`` (None detaches)."""
@@ -163,14 +163,14 @@ class Autopilot:
                                                           state=state)
         self._events.messages.extend(self.excitation.pop_messages())
         self.controls = controls
-        self._post = (t_us, state, controls, self.injection, truth)
+        self._post = (t_us, state, controls, self.injection, truth, sample)
         return controls
 
     def post_tick(self) -> None:
         """The rest of the tick: GPS fusion, commander and navigator (at their rate), flight log."""
         if self._post is None:
             return
-        t_us, state, controls, injection, truth = self._post
+        t_us, state, controls, injection, truth, sample = self._post
         self._post = None
         if self._gps_pending:
             self._fuse_gps()
@@ -178,7 +178,7 @@ class Autopilot:
         if self._nav_div.due(t_us):
             self._update_modes(t_us, self.state)
         if self.flight_log is not None:
-            self.flight_log.log_tick(t_us, state, controls, injection, truth)
+            self.flight_log.log_tick(t_us, state, controls, injection, truth, sample)
 
     def _fuse_gps(self) -> None:
         for g in self._gps_pending:

@@ -13,6 +13,10 @@ Per logged tick (messages packed by pymavlink, never by hand):
 * LOCAL_POSITION_NED (position m, velocity m/s, NED about home),
 * ACTUATOR_OUTPUT_STATUS (time_usec, ``active`` = number of channels,
   ``actuator[32]`` = the normalised actuator commands, vehicle-file order),
+* HIGHRES_IMU (the raw sensor sample the tick ran on: gyro rad/s, accel
+  m/s^2, mag gauss, baro altitude m and its ISA pressure) when ``sensor`` is
+  given: identification wants the gyro itself, not the estimator's
+  bias-corrected rates (the bias estimate wanders with the manoeuvre),
 * VFR_HUD (airspeed m/s, ground speed, heading deg, throttle %, alt m MSL,
   climb m/s), every ``slow_every`` logged ticks,
 * NAMED_VALUE_FLOAT ``SID_INJ`` (the injected value, normalised) and
@@ -29,7 +33,8 @@ the last second of simulated flight (10 ms of wall time at 100x). No fsync.
 
 Cost, measured on the development machine (pymavlink packing in Python,
 fastcrc present): about 32 us per tick for ATTITUDE, LOCAL_POSITION_NED,
-ACTUATOR_OUTPUT_STATUS and VFR_HUD, about 46 us with the two SID values.
+ACTUATOR_OUTPUT_STATUS and VFR_HUD, about 46 us with the two SID values
+(HIGHRES_IMU, when the sample is passed, adds one message more).
 ``decimation`` logs every n-th tick, ``slow_every`` thins VFR_HUD/SIM_STATE.
 """
 
@@ -109,7 +114,7 @@ class FlightLogWriter:
         self._tlog.write(msg.pack(self._mav))
 
     def log_tick(self, t_us: int, state, controls, injection: tuple[int, float] | None = None,
-                 truth=None) -> None:
+                 truth=None, sensor=None) -> None:
         """Log one control tick.
 
         Parameters
@@ -125,6 +130,8 @@ class FlightLogWriter:
         truth : TruthState-like or None
             Simulator truth (euler_rad, quat_wxyz, rate_body_rad_s,
             accel_body_m_s2, vel_ned_m_s, pos_ned_m).
+        sensor : SensorSample or None
+            The sample the tick ran on (logged as HIGHRES_IMU).
         """
         t_us = int(t_us)
         if self._last_t_us is not None and t_us < self._last_t_us:
@@ -148,6 +155,8 @@ class FlightLogWriter:
         n = min(len(c), N_ACTUATORS)
         act = c[:n] + [0.0] * (N_ACTUATORS - n)
         self._put(m.MAVLink_actuator_output_status_message(t_us, n, act))
+        if sensor is not None:
+            self._put(_highres_imu(sensor))
         if injection is not None:
             ch, val = injection
             self._put(m.MAVLink_named_value_float_message(ms, b"SID_INJ", float(val)))
@@ -199,6 +208,21 @@ class FlightLogWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+#: HIGHRES_IMU fields_updated: accel, gyro, mag (bits 0-8), abs_pressure (9), pressure_alt (11)
+_HIGHRES_FIELDS = 0x1FF | (1 << 9) | (1 << 11)
+
+
+def _highres_imu(s):
+    """HIGHRES_IMU of a SensorSample (time_usec is the sample's)."""
+    from mavpilot.mavlink.hil import isa_pressure_hpa
+
+    g, a, b = s.gyro_body_rad_s.tolist(), s.accel_body_m_s2.tolist(), s.mag_body_gauss.tolist()
+    alt = float(s.baro_alt_m)
+    p_hpa = isa_pressure_hpa(alt) if math.isfinite(alt) else 0.0
+    return mavlink2.MAVLink_highres_imu_message(int(s.timestamp_us), a[0], a[1], a[2], g[0], g[1], g[2],
+                                                b[0], b[1], b[2], p_hpa, 0.0, alt, 15.0, _HIGHRES_FIELDS, 0)
 
 
 def for_vehicle(path: str | Path, vehicle, home, source_system: int = 1) -> FlightLogWriter:

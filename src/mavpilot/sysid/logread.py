@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-OUTPUTS = ("p", "q", "r", "phi", "theta", "psi", "u", "v", "w", "airspeed", "alt")
+OUTPUTS = ("p", "q", "r", "phi", "theta", "psi", "u", "v", "w", "airspeed", "alt",
+           "gyro_p", "gyro_q", "gyro_r")
 
 
 class LogError(ValueError):
@@ -72,7 +73,7 @@ def _collect(path: Path) -> dict[str, list]:
     from pymavlink import mavutil
 
     want = {"ATTITUDE", "LOCAL_POSITION_NED", "ACTUATOR_OUTPUT_STATUS", "SERVO_OUTPUT_RAW",
-            "VFR_HUD", "NAMED_VALUE_FLOAT", "SIM_STATE"}
+            "VFR_HUD", "NAMED_VALUE_FLOAT", "SIM_STATE", "HIGHRES_IMU"}
     rows: dict[str, list] = {k: [] for k in want}
     conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     try:
@@ -200,6 +201,15 @@ def read_log(path: str | Path, rate_hz: float = 50.0, input_names=None, act_min=
     vn, ve, vd = (interp(t_lpn, L[:, k]) for k in (3, 4, 5))
     out["u"], out["v"], out["w"] = _to_body(out["phi"], out["theta"], out["psi"], vn, ve, vd)
     out["alt"] = -interp(t_lpn, L[:, 2])
+    imu = rows["HIGHRES_IMU"]  # the raw gyro (the flight log's), body rad/s; NaN without it
+    if imu:
+        ti, G = _unique(np.array([m.time_usec * 1e-6 for m in imu]),
+                        np.array([(m.xgyro, m.ygyro, m.zgyro) for m in imu]))
+        for k, name in enumerate(("gyro_p", "gyro_q", "gyro_r")):
+            out[name] = np.interp(t, ti, G[:, k])
+    else:
+        for name in ("gyro_p", "gyro_q", "gyro_r"):
+            out[name] = np.full(t.size, np.nan)
     hud = rows["VFR_HUD"]
     if hud:
         th, air, alt = _unique(np.array([m._timestamp - off_s for m in hud]),
@@ -235,4 +245,5 @@ def read_log(path: str | Path, rate_hz: float = 50.0, input_names=None, act_min=
     if len(names) < inputs.shape[1]:
         names += [f"ch{k}" for k in range(len(names), inputs.shape[1])]
     inputs = inputs[:, :len(names)] if inputs.shape[1] >= len(names) else inputs
-    return FlightData(t, float(rate_hz), inputs, names[:inputs.shape[1]], out, inj, chan, source, str(path))
+    return FlightData(t, float(rate_hz), inputs, names[:inputs.shape[1]], out, inj, chan, source, str(path),
+                      meta={"truth": bool(use_truth)})
