@@ -17,6 +17,11 @@ so it can be re-discretised exactly at any step size. Kinematics on top:
   z0 is the zero of (26): the 5 Hz ZOH psi/phi is then
   ``-c (z - z0) / (z - 1)``, (26)'s adverse-yaw zero with its 0.9044 pole
   moved to the turn integrator. The yaw lag vanishes when wings level.
+  With ``yaw_model="identified"`` the heading is the paper's own yaw
+  instead, ``psi = psi_id`` (so the yaw gyro follows (9)), and the course
+  follows it: a held bank then gives a heading offset ((9)/(8) ~ (26)), not
+  a turn, since the identified increment models hold only near level
+  flight. For identifying (9) on straight flights, not for missions.
 * airspeed = V_trim + (19) response + a gust term: a change of the wind
   along the course changes airspeed at once (inertia) and decays with
   (19)'s time constant (speed stability).
@@ -138,6 +143,11 @@ class ElevonPlant:
         ``"path"``: the flight path follows pitch, ``h' = k V sin(dtheta)``
         with ``k = pitch_climb_gain`` (a held pitch climbs for ever).
         Default: ``[plant].pitch_altitude`` of the vehicle file, else "energy".
+    yaw_model : {"kinematic", "identified"}, optional
+        ``"kinematic"`` (default): coordinated turn with (26)'s adverse yaw.
+        ``"identified"``: heading and course are ``psi_id`` (the yaw gyro follows
+        (9)); the wing then cannot hold a turn (module docstring).
+        Default: ``[plant].yaw_model`` of the vehicle file, else "kinematic".
     pitch_climb_gain : float
         ``k`` of the ``"path"`` model (1: the path follows pitch).
     substeps : int
@@ -146,7 +156,7 @@ class ElevonPlant:
 
     def __init__(self, vehicle: VehicleConfig, *, airborne: bool = True, alt_m: float | None = None,
                  yaw_rad: float = 0.0, pos_ne_m=(0.0, 0.0), pitch_altitude: str | None = None,
-                 pitch_climb_gain: float = 1.0, substeps: int = 1) -> None:
+                 pitch_climb_gain: float = 1.0, substeps: int = 1, yaw_model: str | None = None) -> None:
         if vehicle.kind != "fixed_wing":
             raise ValueError(f"ElevonPlant needs a fixed_wing vehicle, {vehicle.name!r} is {vehicle.kind}")
         if not airborne:
@@ -186,6 +196,10 @@ class ElevonPlant:
         if mode not in ("energy", "path"):
             raise ValueError(f"pitch_altitude must be 'energy' or 'path', got {mode!r}")
         self.pitch_altitude = mode
+        yaw_model = yaw_model or str(vehicle.get("plant", "yaw_model", default="kinematic"))
+        if yaw_model not in ("kinematic", "identified"):
+            raise ValueError(f"yaw_model must be 'kinematic' or 'identified', got {yaw_model!r}")
+        self.yaw_model = yaw_model
         if int(substeps) < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         self.substeps = int(substeps)
@@ -196,7 +210,7 @@ class ElevonPlant:
         self._x = np.zeros(n)
         self._y = [0.0] * 10
         self._h0, self._h_extra = alt, 0.0
-        self._chi = float(yaw_rad)
+        self._chi = self._psi0 = float(yaw_rad)
         self._gust_v = 0.0
         self._ne = [float(pos_ne_m[0]), float(pos_ne_m[1])]
         self._wind = (0.0, 0.0, 0.0)
@@ -286,8 +300,11 @@ class ElevonPlant:
                         f"{math.degrees(theta):.0f} deg beyond the identified model's range")
         if self.crashed:
             return
-        phim = 0.5 * (phi0 + phi)
-        self._chi += G_M_S2 * math.tan(phim) / V * h
+        if self.yaw_model == "identified":
+            self._chi = self._psi0 + y[3] * D2R  # psi_id, deg
+        else:
+            phim = 0.5 * (phi0 + phi)
+            self._chi += G_M_S2 * math.tan(phim) / V * h
         if self.pitch_altitude == "energy":
             climb_pitch = -V / G_M_S2 * y[6]   # kinetic energy (19) removes goes into height
         else:
@@ -375,14 +392,15 @@ class ElevonPlant:
         theta, phi = y[0] * D2R, y[2] * D2R
         thd, phd = y[5] * D2R, y[7] * D2R
         V = self._airspeed
-        psi = self._chi - self.adverse_yaw * phi
+        identified = self.yaw_model == "identified"
+        psi = self._chi if identified else self._chi - self.adverse_yaw * phi
         if self.on_ground:
             theta = phi = thd = phd = psd = 0.0
             vel = (0.0, 0.0, 0.0)
             acc = (0.0, 0.0, 0.0)
             V = 0.0
         else:
-            psd = G_M_S2 * math.tan(phi) / V - self.adverse_yaw * phd
+            psd = y[8] * D2R if identified else G_M_S2 * math.tan(phi) / V - self.adverse_yaw * phd
             vel, acc = self._vg, self._acc
         sph, cph, sth, cth = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
         rates = (phd - psd * sth, thd * cph + psd * sph * cth, -thd * sph + psd * cph * cth)

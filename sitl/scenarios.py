@@ -245,6 +245,20 @@ _add(Scenario(
     script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_FBWB})) + _wing_sid,
     measure_from_s=5.0,
 ))
+# (9): one pure dD sweep (both elevons, opposite: SID_MIX 2, dD 12 deg) puts twice the
+# one-elevon dD into the yaw response, which is weaker than the roll's.
+_yaw_sid, _yaw_end = sysid_script([(0, 0.3)], PLANE_FBWB, PLANE_SYSTEMID,
+                                  {**_WING_SID, "SID_MIX": 2.0, "SID_CHAN2": 1.0})
+_add(Scenario(
+    "sysid_yaw", "fixed_wing", _yaw_end,
+    "System identification of (9): level flight at 120 m (FBWB), then SYSTEMID of dD (both elevons "
+    "opposite, SID_MIX 2, 0.04-2 Hz 150 s sweep then a doublet, 12 deg dD), the plant's yaw_model 'identified' "
+    "(heading and yaw gyro follow the paper's (9) r/dD instead of coordinated-turn kinematics, "
+    "which (9) does not describe); straight flight only. Fit with `mavpilot sysid fit --fit-yaw`.",
+    start={"airborne": True, "alt_m": 120.0, "yaw_model": "identified"},
+    script=((0.0, "arm", {}), (0.0, "mode", {"mode": PLANE_FBWB})) + _yaw_sid,
+    measure_from_s=5.0,
+))
 
 
 def get_scenario(kind: str, name: str) -> Scenario:

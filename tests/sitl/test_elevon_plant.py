@@ -79,9 +79,9 @@ def test_stepping_matches_the_5hz_model_at_its_samples(dt_s):
         assert np.allclose(got[key], y, rtol=1e-3, atol=1e-4 * np.abs(y).max()), key
 
 
-def _banked_turn(phi_ref_deg=20.0, seconds=20.0, dt=1 / 30):
+def _banked_turn(phi_ref_deg=20.0, seconds=20.0, dt=1 / 30, **plant):
     """Hold a bank with a proportional roll loop (C_phi = 0.65) and record truth."""
-    p = ElevonPlant(WING, alt_m=200.0)
+    p = ElevonPlant(WING, alt_m=200.0, **plant)
     rec = []
     for _ in range(int(seconds / dt)):
         dd = 0.65 * (phi_ref_deg - p.outputs["phi_deg"]) / 20.0
@@ -123,6 +123,26 @@ def test_roll_in_gives_adverse_yaw_then_turn():
     yaw = np.degrees([r.euler_rad[2] for r in rec])
     assert yaw[:15].min() < -1.0   # nose swings away first (non-minimum phase, eq (26)'s zero)
     assert yaw[-1] > 10.0
+
+
+def test_identified_yaw_model_heads_along_psi_id_and_holds_no_turn():
+    """yaw_model "identified": heading and course are (13)'s psi_id, so a held bank gives
+    a heading offset of about (26)'s DC gain per degree of bank, not a turn."""
+    p, rec = _banked_turn(seconds=30.0, yaw_model="identified")
+    yaw = np.degrees([r.euler_rad[2] for r in rec])
+    assert yaw[-1] == pytest.approx(p.outputs["psi_id_deg"], abs=1e-6)
+    assert abs(yaw[-1] - yaw[-31]) < 0.2  # 20 deg of bank, heading still
+    z26 = WING.tf("psi_phi")
+    dc26 = np.polyval(z26.num, 1.0) / np.polyval(z26.den, 1.0)
+    assert yaw[-1] / math.degrees(rec[-1].euler_rad[0]) == pytest.approx(dc26, rel=0.05)
+    v = rec[-1].vel_ned_m_s
+    assert math.degrees(math.atan2(v[1], v[0])) == pytest.approx(yaw[-1], abs=1e-6)
+    # the yaw gyro is the Euler rate of psi_id
+    t = rec[-1]
+    psd = math.radians(p._y[8])
+    assert t.rate_body_rad_s[2] == pytest.approx(psd * math.cos(t.euler_rad[0]) * math.cos(t.euler_rad[1]), abs=1e-9)
+    with pytest.raises(ValueError, match="yaw_model"):
+        ElevonPlant(WING, yaw_model="magic")
 
 
 def test_headwind_gust_raises_airspeed_then_decays_with_eq19_time_constant():

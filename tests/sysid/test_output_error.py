@@ -12,23 +12,8 @@ from mavpilot.sysid.excitation import Sweep
 RATE_HZ = 30.0
 
 
-def _chain(vehicle, name):
-    """Continuous angle chain map * model (num, den) by the ZOH d2c, as the SITL plant realises it."""
-    import control
-    from scipy.linalg import logm
-
-    map_name = wo.OE_MODELS[name][2]
-    d = control.ss(control.series(vehicle.tf(map_name).as_control(), vehicle.tf(name).as_control()))
-    n = d.A.shape[0]
-    aug = np.eye(n + 1)
-    aug[:n, :n], aug[:n, n:] = d.A, d.B
-    L = np.real(logm(aug)) / d.dt
-    c = control.ss2tf(control.ss(L[:n, :n], L[:n, n:], d.C, d.D))
-    return np.asarray(c.num[0][0], float), np.asarray(c.den[0][0], float)
-
-
 def _records(vehicle, name, amp, noise, seed=0):
-    num, den = _chain(vehicle, name)
+    num, den = wo.chain_s(vehicle, name)
     sw = Sweep(amp, 0.04, 2.0, 60.0, 2.0, 0.0)
     u = np.array([sw.value(k / RATE_HZ) for k in range(int(66 * RATE_HZ))])
     rng = np.random.default_rng(np.random.SeedSequence(seed))
@@ -52,7 +37,7 @@ def test_rate_response_is_the_angle_derivative():
 
 # (8) on this record once stopped 25 % off: the solver's default finite-difference step
 # turned the columns' round-off into gradient noise (fit_rate_oe's diff_step)
-@pytest.mark.parametrize("name", ["q_dA", "p_dD"])
+@pytest.mark.parametrize("name", ["q_dA", "p_dD", "r_dD"])
 def test_paper_models_recovered_noise_free(wing, name):
     vehicle = wing[0]
     recs, num, den = _records(vehicle, name, 2.0, 0.0)
@@ -62,7 +47,7 @@ def test_paper_models_recovered_noise_free(wing, name):
     fit = oe.fit_rate_oe(recs, RATE_HZ, 3, [np.log(zm) / T], start_poles_s=start)
     # (8)'s real pole nearly cancels its zero: the cost is flat along it even without noise,
     # so for p_dD only the pair and the DC gain are held to the tolerance
-    true = [p for p in np.roots(den) if name == "q_dA" or abs(p.imag) > 0]
+    true = [p for p in np.roots(den) if name != "p_dD" or abs(p.imag) > 0]
     got = np.concatenate([fit.poles_s, fit.fixed_poles_s])
     assert max(np.min(np.abs(got - p)) / abs(p) for p in true) < 2e-3
     assert fit.dc_gain == pytest.approx(np.polyval(num, 0) / np.polyval(den, 0), rel=2e-3)
@@ -70,6 +55,27 @@ def test_paper_models_recovered_noise_free(wing, name):
     ref = vehicle.tf(name)
     assert dropped < 1e-2
     assert wo.model_dc((mnum, mden, T)) == pytest.approx(wo.model_dc((ref.num, ref.den, T)), rel=2e-3)
+
+
+def test_fixed_zero_leaves_the_near_cancelled_pole_to_the_dc_gain(wing):
+    """(8)'s real pole (-0.46 rad/s) nearly cancels its zero (-0.50): free, noise moves it
+    tens of % along a flat valley; with the zero fixed it is placed, and the 5 Hz model
+    keeps the fit's DC gain exactly (the chain's b3 is folded, not dropped)."""
+    vehicle = wing[0]
+    recs, num, den = _records(vehicle, "p_dD", 2.0, 0.05, seed=5)
+    k, zm, T = wo.angle_map(vehicle, "phi_p")
+    z_slow = wo.chain_zeros_s(vehicle, "p_dD")[0]
+    assert z_slow.real == pytest.approx(-0.5024, abs=1e-3)
+    fit = oe.fit_rate_oe(recs, RATE_HZ, 3, [np.log(zm) / T], fixed_zeros_s=[z_slow])
+    assert fit.extra["fixed_zeros_s"] == [z_slow]
+    assert np.min(np.abs(np.roots(fit.num_s) - z_slow)) < 1e-9  # the fitted numerator has it
+    real_true = [p.real for p in np.roots(den) if abs(p.imag) == 0 and abs(p - np.log(zm) / T) > 1e-6]
+    real_fit = [p.real for p in fit.poles_s if abs(p.imag) == 0]
+    assert real_fit[0] == pytest.approx(real_true[0], rel=0.03)
+    mnum, mden, _ = wo.to_discrete(fit, k, zm, T)
+    assert wo.model_dc((mnum, mden, T)) == pytest.approx(fit.dc_gain / (k / (1.0 - zm)), rel=1e-9)
+    with pytest.raises(oe.OeError, match="no numerator"):
+        oe.fit_rate_oe(recs, RATE_HZ, 3, [np.log(zm) / T], fixed_zeros_s=[-1.0, -2.0, -3.0, -4.0])
 
 
 def test_noisy_fit_has_cramer_rao_bounds_that_cover_the_error(wing):

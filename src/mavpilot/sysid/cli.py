@@ -31,7 +31,7 @@ def add_subcommands(parser, handler) -> None:
                        description="Fit the base vehicle's model to the log's sweeps: helicopter: "
                                    "frequency-domain fit of the 11-state model entries; wing: MIMO ARX "
                                    "(7)-(9) by prediction error on Euler rates (pem: output error with an AR noise "
-                                   "model; oe: without; (7) and (8), (9) kept from the base) "
+                                   "model; oe: without; (7) and (8), and (9) with --fit-yaw) "
                                    "or MIMO ARX on gyro rates (arx, the paper's method). Writes a vehicle "
                                    "file that fly/sitl/design accept.")
     common(p, "heli")
@@ -42,7 +42,11 @@ def add_subcommands(parser, handler) -> None:
     p.add_argument("--noise-order", type=int, default=None,
                    help="pem: AR order of the noise model (default 4 at the 30 Hz ticks)")
     p.add_argument("--cr-max", type=float, default=None,
-                   help="pem/oe: a real pole with a larger Cramer-Rao bound (%%) is fixed at the base file's (off)")
+                   help="pem/oe: a real pole with a larger Cramer-Rao bound (%%), or that nearly cancels a zero, "
+                        "is left to the DC gain: the base file's nearest zero is fixed (default 10)")
+    p.add_argument("--fit-yaw", action="store_true",
+                   help="pem/oe: also fit (9) r_dD from the yaw rate, when the log's yaw gyro follows it (a real "
+                        "wing, or SITL scenario sysid_yaw); the default SITL plant's yaw is turn kinematics")
     p.add_argument("--na", type=int, default=3, help="ARX denominator order")
     p.add_argument("--nb", type=int, default=2, help="ARX numerator length")
     p.add_argument("--nk", type=int, default=1, help="ARX input delay (samples)")
@@ -105,6 +109,7 @@ def segments_main(args) -> int:
 
 def fit_main(args) -> int:
     from mavpilot.sysid import pipeline, vehicle_out
+    from mavpilot.sysid import wing_oe as wo
     from mavpilot.sysid.arx import ArxError
     from mavpilot.sysid.freqresp import FitError
     from mavpilot.sysid.segments import NoExcitationError
@@ -129,8 +134,12 @@ def fit_main(args) -> int:
         elif method in ("pem", "oe"):
             order = 0 if method == "oe" else (pipeline.WING_NOISE_ORDER if args.noise_order is None
                                               else args.noise_order)
-            models, report = pipeline.fit_wing_oe(sets, vehicle, cr_max_percent=args.cr_max, noise_order=order)
-            info.update(rate_hz=sets[0].rate_hz, noise_order=order, fixed=[k for k, v in report.items() if v["fixed_poles_s"]])
+            cr_max = pipeline.WING_CR_MAX_PERCENT if args.cr_max is None else args.cr_max
+            names = list(wo.DEFAULT_MODELS) + (["r_dD"] if args.fit_yaw else [])
+            models, report = pipeline.fit_wing_oe(sets, vehicle, cr_max_percent=cr_max, noise_order=order,
+                                                  names=names)
+            info.update(rate_hz=sets[0].rate_hz, noise_order=order,
+                        fixed=[k for k, v in report.items() if v["fixed_poles_s"] or v["fixed_zeros_s"]])
             vehicle_out.write_wing(vehicle, models, args.out, info)
         else:
             if method != "arx":
@@ -147,7 +156,8 @@ def fit_main(args) -> int:
                   for k in report.get("free", [])]
     else:
         lines += [f"  {k}: poles {v['poles']} dc {v['dc_gain']:.4g}"
-                  + (f" (fixed {v['fixed_poles_s']} rad/s)" if v.get("fixed_poles_s") else "")
+                  + (f" (fixed poles {v['fixed_poles_s']} rad/s)" if v.get("fixed_poles_s") else "")
+                  + (f" (fixed zeros {v['fixed_zeros_s']} rad/s)" if v.get("fixed_zeros_s") else "")
                   for k, v in report.items()]
     _print(args, {"out": args.out, "method": method, "report": report}, lines)
     return 0

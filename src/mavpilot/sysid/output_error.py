@@ -208,7 +208,8 @@ def _whiten(X, lengths, c: np.ndarray):
 
 
 def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=(),
-                start_poles_s=None, max_nfev: int = 400, noise_order: int = 0) -> OeFit:
+                start_poles_s=None, max_nfev: int = 400, noise_order: int = 0,
+                fixed_zeros_s=()) -> OeFit:
     """Fit ``N(s) / (P_fix(s) D(s))`` to measured angle rates (module docstring).
 
     Parameters
@@ -230,6 +231,10 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
         ``C`` and ``C`` is fitted jointly with ``D`` (after an output-error start).
         In closed loop coloured noise fed back into ``u`` biases output error;
         the whitened fit is consistent when ``C`` whitens the noise.
+    fixed_zeros_s : sequence of complex
+        Known zeros of ``N(s)`` (rad/s; conjugate pairs both listed): ``N = Z_fix M``
+        and only ``M`` is fitted. For a zero the data cannot place, e.g. one that
+        nearly cancels a pole: fixing it leaves that pole to the DC gain.
     """
     recs = _check(records, rate_hz)
     fixed = np.asarray(fixed_poles_s, complex)
@@ -245,6 +250,13 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
     if len(start) != m:
         raise OeError(f"start_poles_s has {len(start)} poles, n_free_poles is {m}")
     p_fix = np.real(np.poly(fixed)) if fixed.size else np.array([1.0])
+    zeros_fix = np.asarray(fixed_zeros_s, complex)
+    n_num = len(fixed) + m - zeros_fix.size  # free numerator coefficients
+    if n_num < 1:
+        raise OeError(f"{zeros_fix.size} fixed zeros leave no numerator to fit (order {len(fixed) + m - 1})")
+    # numerator coefficients (s^(n-1) .. s^0) = Tz @ free ones: N = Z_fix(s) M(s)
+    z_poly = np.real(np.poly(zeros_fix)) if zeros_fix.size else np.array([1.0])
+    Tz = np.column_stack([np.convolve(z_poly, np.eye(n_num)[j]) for j in range(n_num)])
     lengths = [u.size for u, _ in recs]
     y_all = np.concatenate([y for _, y in recs])
 
@@ -255,7 +267,9 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
 
     def design(a):
         den, poles = parts(a)
-        return _design(den, poles, recs, rate_hz)
+        Phi = _design(den, poles, recs, rate_hz)
+        n = len(den) - 1
+        return np.hstack([Phi[:, :n] @ Tz, Phi[:, n:]]) if zeros_fix.size else Phi
 
     def solve(x):
         a, c = x[:m], x[m:]
@@ -278,8 +292,7 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
     a, c = x[:m], x[m:]
     th, res, Phi, Pw = solve(x)
     den, _ = parts(a)
-    n = len(den) - 1
-    num = th[:n]
+    num = Tz @ th[:n_num]
     # full Jacobian of the whitened residual over [a, c, linear parameters]
     raw = y_all - Phi @ th
     Ja = np.zeros((res.size, m))
@@ -316,9 +329,9 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
     den0 = den[-1]
     if abs(den0) > 0:
         dc = float(num[-1] / den0)
-        # dc = num_0 / den_0(a): gradient over [a, c, num]
+        # dc = num_0 / den_0(a), num_0 = Tz[-1] . free numerator: gradient over [a, c, numerator]
         g = np.zeros(J.shape[1])
-        g[m + nc + n - 1] = 1.0 / den0
+        g[m + nc:m + nc + n_num] = Tz[-1] / den0
         g[m - 1] = -num[-1] * p_fix[-1] / den0 ** 2
         cr_dc = 100.0 * float(np.sqrt(max(g @ cov @ g, 0.0))) / max(abs(dc), 1e-300)
     else:
@@ -326,4 +339,4 @@ def fit_rate_oe(records, rate_hz: float, n_free_poles: int = 3, fixed_poles_s=()
     return OeFit(num_s=num, den_s=den, poles_s=poles, fixed_poles_s=fixed, dc_gain=dc,
                  cr_poles_percent=cr_p, cr_dc_percent=cr_dc, sigma=float(np.sqrt(s2)),
                  n_samples=int(res.size), success=bool(sol.success), cost=float(0.5 * res @ res),
-                 extra={"nfev": int(nfev)}, noise_ar=np.asarray(c, float))
+                 extra={"nfev": int(nfev), "fixed_zeros_s": zeros_fix.tolist()}, noise_ar=np.asarray(c, float))

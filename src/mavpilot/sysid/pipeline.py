@@ -32,6 +32,10 @@ WING_MODELS = (("q_dA", 0, 0), ("p_dD", 1, 1), ("r_dD", 2, 1))  # (name, output,
 # AR order of the wing fit's noise model at the 30 Hz ticks: 4 whitens the estimator's
 # rate error on seeds 1-3 (8 fits the noise no better and moves seed 3's (7) 10 % off)
 WING_NOISE_ORDER = 4
+#: Cramer-Rao bound (%) above which a real pole counts as not identified (:func:`fit_wing_oe`)
+WING_CR_MAX_PERCENT = 10.0
+#: A real zero this close (relative) to a real pole makes the pair a near-cancellation
+WING_CANCEL_REL = 0.25
 
 
 def default_log_rate(vehicle) -> float:
@@ -139,8 +143,8 @@ def fit_wing(sets, na=3, nb=2, nk=1, fit_rate_hz=5.0, resample="pick"):
     return m, models, report
 
 
-def fit_wing_oe(sets, vehicle, cr_max_percent: float | None = None, fixed_poles=None,
-                noise_order: int = WING_NOISE_ORDER):
+def fit_wing_oe(sets, vehicle, cr_max_percent: float | None = WING_CR_MAX_PERCENT, fixed_poles=None,
+                noise_order: int = WING_NOISE_ORDER, names=None):
     """(7) ``q_dA``, (8) ``p_dD`` by prediction error on Euler-rate sets (``wing_outputs="euler"``).
 
     ``noise_order`` (default :data:`WING_NOISE_ORDER`, 4): AR order of the noise
@@ -148,38 +152,103 @@ def fit_wing_oe(sets, vehicle, cr_max_percent: float | None = None, fixed_poles=
     loop biases (the estimator's rate and attitude errors are coloured and fed
     back into dA, dD; docs/sysid.md).
 
-    With ``cr_max_percent`` set (default off), a real pole whose Cramer-Rao
-    bound exceeds it is taken as not identified by the data (P15035 (8)'s 0.912 nearly cancels its zero 0.9044):
-    it is fixed at the base file's nearest real pole and the rest refitted
-    (``report[name]["fixed_poles_s"]``, ``"refit_reason"``). ``fixed_poles``
-    (name -> continuous poles) fixes poles up front. (9) ``r_dD`` is not
-    fitted: no sensed output of the SITL plant follows it (docs/sysid.md);
-    the vehicle file keeps the base file's.
+    A real pole whose Cramer-Rao bound exceeds ``cr_max_percent`` (default
+    :data:`WING_CR_MAX_PERCENT`; None: off) or that has a fitted real zero within
+    :data:`WING_CANCEL_REL` of it is taken as not identified by the data:
+    it nearly cancels a zero (P15035 (8)'s 0.912 against 0.9044), so the data fix only
+    the pair's residue, i.e. the DC gain. The base file's chain zero nearest to it is
+    then fixed and the rest refitted, which leaves the pole to the DC gain
+    (``report[name]["fixed_zeros_s"]``, ``"refit_reason"``, the free fit in ``"free_fit"``).
+    ``fixed_poles`` (name -> continuous poles) fixes poles up front. ``names``: the
+    models to fit (default :data:`mavpilot.sysid.wing_oe.DEFAULT_MODELS`, (7) and (8));
+    add ``"r_dD"`` for (9) from psi_dot when the log's yaw gyro follows it (a real wing,
+    or the SITL plant's ``yaw_model="identified"``; the default plant's yaw is turn
+    kinematics, which (9) does not describe: docs/sysid.md). A model not fitted keeps
+    the base file's.
     Returns (models, report) as :func:`mavpilot.sysid.wing_oe.fit_models`.
     """
     fixed = dict(fixed_poles or {})
-    models, report = wo.fit_models(sets, vehicle, fixed_poles=fixed, noise_order=noise_order)
+    names = list(wo.DEFAULT_MODELS if names is None else names)
+    yaw = "r_dD" in names and "r_dD" not in fixed
+    models, report = wo.fit_models(sets, vehicle, fixed_poles=fixed, noise_order=noise_order,
+                                   names=[n for n in names if not (yaw and n == "r_dD")])
     refit = {}
     for name, rep in report.items():
-        if name in fixed:
+        if name in fixed or cr_max_percent is None:
             continue
-        poles_s = np.array([complex(p) for p in rep["poles_s"]])
-        for p, cr in zip(poles_s, rep["cr_poles_percent"]):
-            if cr_max_percent is not None and abs(p.imag) < 1e-9 and cr > cr_max_percent:
-                base = wo.model_poles_s((None, np.asarray(vehicle.tf(name).den, float), vehicle.tf(name).dt_s))
-                real = base[np.abs(base.imag) < 1e-9].real
-                if real.size:
-                    refit[name] = ([float(real[np.argmin(np.abs(real - p.real))])],
-                                   f"real pole {p.real:.4g} rad/s has a Cramer-Rao bound of {cr:.0f} % "
-                                   f"(> {cr_max_percent:g} %): fixed at the base file's")
+        why = _unidentified_real_pole(models[name], rep, cr_max_percent)
+        z = _base_cancelling_zero(vehicle, name, why[0]) if why is not None else None
+        if z is not None:
+            refit[name] = ([z], f"{why[1]}: the base file's zero {z:.4g} rad/s fixed")
+        elif why is not None:
+            rep["not_identified"] = f"{why[1]} (the base file has no zero near it to fix)"
     if refit:
-        m2, r2 = wo.fit_models(sets, vehicle, fixed_poles={**fixed, **{k: v[0] for k, v in refit.items()}},
-                                 names=list(refit), noise_order=noise_order)
+        m2, r2 = wo.fit_models(sets, vehicle, fixed_poles=fixed, fixed_zeros={k: v[0] for k, v in refit.items()},
+                               names=list(refit), noise_order=noise_order)
         for name, (_, why) in refit.items():
             r2[name]["refit_reason"] = why
             r2[name]["free_fit"] = {k: report[name][k] for k in ("poles", "poles_s", "dc_gain", "cr_poles_percent")}
             models[name], report[name] = m2[name], r2[name]
+    if yaw:
+        _fit_yaw(sets, vehicle, models, report, noise_order)
     return models, report
+
+
+def _fit_yaw(sets, vehicle, models: dict, report: dict, noise_order: int) -> None:
+    """(9) ``r_dD`` into ``models``/``report``, the lateral pair fixed at (8)'s when (8) was fitted.
+
+    Roll and yaw share the lateral modes (the paper's (8) and (9) carry the same
+    quadratic): the pair is excited far better in roll (its Cramer-Rao bound 2 % vs 5 %
+    in yaw, where seeds 4 and 5 put it 16-17 % off), so the yaw fit takes it from there
+    and fits its own real pole, numerator and DC gain.
+    """
+    fixed = {}
+    if "p_dD" in models:
+        poles = wo.model_poles_s(models["p_dD"])
+        pair = poles[np.abs(poles.imag) > 1e-9]
+        if pair.size == 2:
+            fixed["r_dD"] = list(pair)
+    m, r = wo.fit_models(sets, vehicle, fixed_poles=fixed, noise_order=noise_order, names=["r_dD"])
+    if "r_dD" in m:
+        if fixed:
+            r["r_dD"]["fixed_reason"] = "lateral pair from (8) p_dD"
+        models["r_dD"], report["r_dD"] = m["r_dD"], r["r_dD"]
+
+
+def _base_cancelling_zero(vehicle, name: str, pole_s: float) -> float | None:
+    """The base file's real chain zero nearest ``pole_s`` if it nearly cancels one of the base's
+    real poles (within :data:`WING_CANCEL_REL`), else None: only such a zero is worth fixing."""
+    zeros = wo.chain_zeros_s(vehicle, name)
+    real_z = zeros[np.abs(zeros.imag) < 1e-9].real
+    tf = vehicle.tf(name)
+    poles = wo.model_poles_s((None, np.asarray(tf.den, float), tf.dt_s))
+    real_p = poles[np.abs(poles.imag) < 1e-9].real
+    if not (real_z.size and real_p.size):
+        return None
+    z = float(real_z[np.argmin(np.abs(real_z - pole_s))])
+    return z if np.min(np.abs(real_p - z) / np.abs(real_p)) < WING_CANCEL_REL else None
+
+
+def _unidentified_real_pole(model, rep: dict, cr_max_percent: float):
+    """(pole rad/s, reason) of the fit's first real pole the data do not place, or None.
+
+    Not placed: its Cramer-Rao bound is above ``cr_max_percent``, or a real zero of the
+    fitted model lies within :data:`WING_CANCEL_REL` of it (a near-cancelling pair, whose
+    Cramer-Rao bound understates the error: measured 8 % for a pole 29 % off).
+    """
+    num, den, T = model
+    zeros = np.log(np.roots(np.trim_zeros(np.asarray(num, float), "f")).astype(complex)) / T
+    real_z = zeros[np.abs(zeros.imag) < 1e-9].real
+    for p, cr in zip((complex(p) for p in rep["poles_s"]), rep["cr_poles_percent"]):
+        if abs(p.imag) > 1e-9:
+            continue
+        if cr > cr_max_percent:
+            return p.real, f"real pole {p.real:.4g} rad/s has a Cramer-Rao bound of {cr:.0f} % (> {cr_max_percent:g} %)"
+        near = np.abs(real_z - p.real) / abs(p.real) if real_z.size and p.real != 0 else np.array([np.inf])
+        if np.min(near) < WING_CANCEL_REL:
+            return p.real, (f"real pole {p.real:.4g} rad/s nearly cancels the zero "
+                            f"{real_z[np.argmin(near)]:.4g} rad/s")
+    return None
 
 
 def heli_sim(vehicle, d):

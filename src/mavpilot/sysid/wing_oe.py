@@ -10,8 +10,12 @@ fitted, and the 5 Hz (7)/(8) follow by ZOH discretisation of the chain and
 division by the map (the map's pole cancels exactly).
 
 Inputs dA = (dL + dR)/2 and dD = dL - dR in degrees, outputs theta_dot,
-phi_dot, psi_dot in deg/s (Euler rates from the logged body rates and
-attitude, :func:`add_euler_rates`).
+phi_dot, psi_dot in deg/s (Euler rates from the logged gyro and the
+estimator's attitude, :func:`add_euler_rates`). The raw gyro, not the
+estimator's bias-corrected rates: the bias estimate integrates the attitude
+error, so it wanders with the manoeuvre and bends the low-frequency response
+((8)'s DC gain +11..+18 % with them, within 1 % with the gyro; docs/sysid.md);
+a constant gyro bias is absorbed by the per-record offset.
 """
 
 from __future__ import annotations
@@ -22,13 +26,25 @@ from mavpilot.sysid import output_error as oe
 
 EULER_OUT = ("theta_dot", "phi_dot", "psi_dot")
 # model name -> (output column in EULER_OUT, input column (dA 0, dD 1), rate-to-angle map)
-OE_MODELS = {"q_dA": (0, 0, "theta_q"), "p_dD": (1, 1, "phi_p")}
+OE_MODELS = {"q_dA": (0, 0, "theta_q"), "p_dD": (1, 1, "phi_p"), "r_dD": (2, 1, "psi_r")}
+#: Fitted unless asked otherwise: (9) only when the log's yaw gyro follows it (a real wing, or
+#: the SITL plant's yaw_model "identified"); the default plant's yaw is turn kinematics.
+DEFAULT_MODELS = ("q_dA", "p_dD")
 
 
 def add_euler_rates(data):
-    """Add ``theta_dot phi_dot psi_dot`` (rad/s) to ``data.outputs`` from p q r, phi, theta; returns data."""
+    """Add ``theta_dot phi_dot psi_dot`` (rad/s) to ``data.outputs`` from the body rates and phi, theta;
+    returns data.
+
+    The body rates are the raw gyro (``gyro_p gyro_q gyro_r``, the flight log's HIGHRES_IMU)
+    when the log has it, else the estimator's ``p q r``; a truth read (``use_truth``) uses truth's.
+    """
     o = data.outputs
-    ph_d, th_d, ps_d = oe.euler_rates(o["p"], o["q"], o["r"], o["phi"], o["theta"])
+    gyro = [o.get(k) for k in ("gyro_p", "gyro_q", "gyro_r")]
+    use_gyro = not data.meta.get("truth") and all(g is not None and np.all(np.isfinite(g)) for g in gyro)
+    p, q, r = gyro if use_gyro else (o["p"], o["q"], o["r"])
+    data.meta["euler_rates_from"] = "gyro" if use_gyro else ("truth" if data.meta.get("truth") else "estimator")
+    ph_d, th_d, ps_d = oe.euler_rates(p, q, r, o["phi"], o["theta"])
     o["theta_dot"], o["phi_dot"], o["psi_dot"] = th_d, ph_d, ps_d
     return data
 
@@ -51,8 +67,10 @@ def to_discrete(fit: oe.OeFit, k_map: float, z_map: float, dt_s: float):
 
     The ZOH chain is ``(b0 z^3 + b1 z^2 + b2 z + b3) / ((z - z_m) D(z))``; divided by
     ``k z / (z - z_m)`` it is ``(b0 z^2 + b1 z + b2 + b3/z) / (k D(z))``. ``b3`` is zero
-    for the paper's structure (a z factor in the chain's numerator) and is dropped;
-    ``dropped`` is its size relative to ``sum |b|``.
+    for the paper's structure (a z factor in the chain's numerator); the fitted one is
+    small and is folded into ``b2`` (``b3/z ~ b3`` at low frequency), which keeps the DC
+    gain exact: dropping it moved (8)'s DC gain, which rests on a near-cancelling
+    pole/zero pair, by up to 16 %. ``dropped`` is its size relative to ``sum |b|``.
     """
     numz, denz = fit.discrete(dt_s)
     denz = denz / denz[0]
@@ -62,11 +80,11 @@ def to_discrete(fit: oe.OeFit, k_map: float, z_map: float, dt_s: float):
         raise ValueError(f"the fitted chain has no pole at the map's z = {z_map} (remainder {rem})")
     b = np.concatenate([np.zeros(4 - len(numz)), numz]) if len(numz) < 4 else numz[-4:]
     dropped = float(abs(b[3]) / max(np.sum(np.abs(b)), 1e-300))
-    return b[:3] / k_map, d3, dropped
+    return np.array([b[0], b[1], b[2] + b[3]]) / k_map, d3, dropped
 
 
 def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
-               noise_order: int = 0) -> tuple[dict, dict]:
+               noise_order: int = 0, fixed_zeros=None) -> tuple[dict, dict]:
     """(models, report) of (7) ``q_dA`` and (8) ``p_dD`` from prepared Euler-rate segments.
 
     Parameters
@@ -81,8 +99,11 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
         ``{"p_dD": [-0.4606]}`` for (8)'s real pole.
     start_poles : dict, optional
         Model name -> starting free poles (rad/s).
+    fixed_zeros : dict, optional
+        Model name -> continuous zeros (rad/s) of the angle chain held fixed, e.g.
+        ``{"p_dD": [-0.5024]}`` for (8)'s slow zero (see :func:`chain_zeros_s`).
     names : sequence of str, optional
-        Models to fit (default both).
+        Models to fit (default :data:`DEFAULT_MODELS`; ``"r_dD"`` adds (9) from psi_dot).
     noise_order : int
         AR noise-model order of :func:`mavpilot.sysid.output_error.fit_rate_oe`
         (0: output error; the pipeline's wing default is 4, a prediction-error fit).
@@ -93,8 +114,9 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
     report : dict name -> poles (z and s), DC gain of the rate model, Cramer-Rao bounds, sigma.
     """
     fixed_poles, start_poles = dict(fixed_poles or {}), dict(start_poles or {})
-    names = list(OE_MODELS) if names is None else list(names)
-    unknown = (set(fixed_poles) | set(start_poles) | set(names)) - set(OE_MODELS)
+    fixed_zeros = dict(fixed_zeros or {})
+    names = list(DEFAULT_MODELS) if names is None else list(names)
+    unknown = (set(fixed_poles) | set(start_poles) | set(fixed_zeros) | set(names)) - set(OE_MODELS)
     if unknown:
         raise ValueError(f"unknown wing model(s) {sorted(unknown)}; known {sorted(OE_MODELS)}")
     rate = sets[0].rate_hz
@@ -108,8 +130,9 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
         recs = [(s.u[:, inp], s.y[:, col]) for s in sets if np.std(s.u[:, inp]) > 1e-6]
         if not recs:
             continue
+        zeros = list(fixed_zeros.get(name, []))
         fit = oe.fit_rate_oe(recs, rate, n_free, [s_map] + extra, start_poles_s=start_poles.get(name),
-                             noise_order=noise_order)
+                             noise_order=noise_order, fixed_zeros_s=zeros)
         num, den, dropped = to_discrete(fit, k_map, z_map, T)
         map_dc = k_map / (1.0 - z_map)
         poles_s = np.concatenate([fit.poles_s, np.asarray(extra, complex)])
@@ -117,7 +140,9 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
         report[name] = {"num": num.tolist(), "den": den.tolist(), "dt_s": T,
                         "poles": [str(np.round(p, 4)) for p in np.exp(poles_s * T)],
                         "poles_s": [str(np.round(p, 4)) for p in poles_s],
-                        "fixed_poles_s": [float(np.real(p)) for p in extra],
+                        "fixed_poles_s": [float(np.real(p)) if abs(np.imag(p)) < 1e-12 else str(np.round(p, 4))
+                                          for p in extra],
+                        "fixed_zeros_s": [float(np.real(z)) for z in zeros],
                         "dc_gain": fit.dc_gain / map_dc, "cr_dc_percent": fit.cr_dc_percent,
                         "cr_poles_percent": fit.cr_poles_percent.tolist(), "sigma": fit.sigma,
                         "dropped_b3": dropped, "records": len(recs), "method": "pem" if noise_order else "oe",
@@ -136,13 +161,8 @@ def model_dc(num_den_dt) -> float:
     return float(np.polyval(num, 1.0) / np.polyval(den, 1.0))
 
 
-def rate_response_z(vehicle, name: str, u: np.ndarray, rate_hz: float) -> np.ndarray:
-    """Euler rate (deg/s) of ``map * model`` (vehicle file, 5 Hz) driven by ``u`` at ``rate_hz``, from rest.
-
-    The chain is taken to continuous time by the ZOH d2c and sampled the way
-    :mod:`mavpilot.sysid.output_error` models the measurement, so validation
-    compares like with like.
-    """
+def chain_s(vehicle, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den) in s of the continuous angle chain ``map * model`` (vehicle file, 5 Hz), ZOH d2c."""
     import control
     from scipy.linalg import logm
 
@@ -153,5 +173,21 @@ def rate_response_z(vehicle, name: str, u: np.ndarray, rate_hz: float) -> np.nda
     aug[:n, :n], aug[:n, n:] = d.A, d.B
     L = np.real(logm(aug)) / T
     c = control.ss2tf(control.ss(L[:n, :n], L[:n, n:], d.C, d.D))
-    return oe.rate_response(np.asarray(c.num[0][0], float), np.asarray(c.den[0][0], float), u, rate_hz)
+    return np.asarray(c.num[0][0], float), np.asarray(c.den[0][0], float)
+
+
+def chain_zeros_s(vehicle, name: str) -> np.ndarray:
+    """Continuous zeros (rad/s) of the angle chain of ``name``, slowest first."""
+    z = np.roots(np.trim_zeros(chain_s(vehicle, name)[0], "f"))
+    return z[np.argsort(np.abs(z))]
+
+
+def rate_response_z(vehicle, name: str, u: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Euler rate (deg/s) of ``map * model`` (vehicle file, 5 Hz) driven by ``u`` at ``rate_hz``, from rest.
+
+    The chain is taken to continuous time by the ZOH d2c and sampled the way
+    :mod:`mavpilot.sysid.output_error` models the measurement, so validation
+    compares like with like.
+    """
+    return oe.rate_response(*chain_s(vehicle, name), u, rate_hz)
 
