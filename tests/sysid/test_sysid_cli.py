@@ -94,3 +94,25 @@ def test_wing_arx_fit_from_flight_log(tmp_path, capsys, wing, simulate_tf):
         assert dc(got) == pytest.approx(dc(ref), rel=0.10), name
         gp, rp = np.sort_complex(np.roots(got.den)), np.sort_complex(np.roots(ref.den))
         assert np.max(np.abs(gp - rp) / np.abs(rp)) < 0.10, name
+
+
+def test_wing_pem_fit_yaw_from_an_identified_yaw_flight(tmp_path, capsys):
+    """``fit --fit-yaw`` on the sysid_yaw flight writes a fitted (9) and says what it fixed;
+    without it (9) stays the base file's."""
+    from sitl.fly import fly
+
+    log = tmp_path / "wing.tlog"
+    assert not fly("elevon", None, "sysid_yaw", seed=3, flight_log=str(log)).crashed
+    base = load_vehicle("elevon")
+    out = tmp_path / "yaw.toml"
+    assert main(["sysid", "fit", str(log), "--vehicle", "elevon", "--out", str(out), "--fit-yaw"]) == 0
+    text = capsys.readouterr().out
+    assert "r_dD: poles" in text and "fixed poles" in text and "fixed zeros" in text
+    got, ref = load_vehicle(out).tf("r_dD"), base.tf("r_dD")
+    assert not np.allclose(got.den, ref.den)
+    dc = lambda tf: np.polyval(tf.num, 1) / np.polyval(tf.den, 1)  # noqa: E731
+    assert dc(got) == pytest.approx(dc(ref), rel=0.10)
+    out2 = tmp_path / "noyaw.toml"
+    assert main(["sysid", "fit", str(log), "--vehicle", "elevon", "--out", str(out2)]) == 0
+    assert "r_dD" not in capsys.readouterr().out
+    assert np.allclose(load_vehicle(out2).tf("r_dD").den, ref.den)
