@@ -31,16 +31,21 @@ _ref = compare.tf_tuple
 _pole_errors = compare.pole_errors
 
 
-@pytest.fixture(scope="module", params=[1, 2], ids=lambda s: f"seed{s}")
-def wing_identified(tmp_path_factory, request):
-    d = tmp_path_factory.mktemp("wsid")
-    r = fly("elevon", None, "sysid", seed=request.param, flight_log=str(d / "wing.tlog"))
+def _fly_and_fit(d, scenario: str, seed: int, names=None):
+    """Fly ``scenario`` with a flight log in ``d``, fit by pem, write the identified file:
+    (flight result, base, identified vehicle, models, report, validation)."""
+    r = fly("elevon", None, scenario, seed=seed, flight_log=str(d / "wing.tlog"))
     assert not r.crashed
     base = load_vehicle("elevon")
     data = pipeline.load(d / "wing.tlog", base, None)
-    models, rep = pipeline.fit_wing_oe(pipeline.prepared(data, base, wing_outputs="euler"), base)
+    models, rep = pipeline.fit_wing_oe(pipeline.prepared(data, base, wing_outputs="euler"), base, names=names)
     new = vehicle_out.write_wing(base, models, d / "wing_id.toml", {"log": "wing.tlog", "method": "pem"})
     return r, base, new, models, rep, pipeline.validate(data, new, wing_outputs="euler")
+
+
+@pytest.fixture(scope="module", params=[1, 2], ids=lambda s: f"seed{s}")
+def wing_identified(tmp_path_factory, request):
+    return _fly_and_fit(tmp_path_factory.mktemp("wsid"), "sysid", request.param)
 
 
 def test_wing_sysid_flight_announces_each_channel(wing_identified):
@@ -81,19 +86,11 @@ def test_wing_9_kept_from_the_base_file_by_default(wing_identified):
 
 @pytest.fixture(scope="module", params=[1, 2], ids=lambda s: f"seed{s}")
 def wing_yaw_identified(tmp_path_factory, request):
-    d = tmp_path_factory.mktemp("wsidyaw")
-    r = fly("elevon", None, "sysid_yaw", seed=request.param, flight_log=str(d / "wing.tlog"))
-    assert not r.crashed
-    base = load_vehicle("elevon")
-    data = pipeline.load(d / "wing.tlog", base, None)
-    models, rep = pipeline.fit_wing_oe(pipeline.prepared(data, base, wing_outputs="euler"), base,
-                                       names=["p_dD", "r_dD"])
-    new = vehicle_out.write_wing(base, models, d / "wing_id.toml", {"log": "wing.tlog", "method": "pem"})
-    return r, base, new, rep, pipeline.validate(data, new, wing_outputs="euler")
+    return _fly_and_fit(tmp_path_factory.mktemp("wsidyaw"), "sysid_yaw", request.param, names=["p_dD", "r_dD"])
 
 
 def test_wing_yaw_model_9_poles_and_dc_within_10_percent(wing_yaw_identified):
-    r, base, new, rep, val = wing_yaw_identified
+    r, base, new, _, rep, val = wing_yaw_identified
     assert [m for m in r.messages if m.startswith("SYSID")] == ["SYSID start ch 0-1", "SYSID done"]
     err, poles = _pole_errors(_ref(new, "r_dD"), _ref(base, "r_dD"))
     print("(9) pole errors", dict(zip(np.round(poles, 3).tolist(), np.round(err, 3).tolist())), rep["r_dD"])
