@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from mavpilot.sysid import arx as arx_mod
+from mavpilot.sysid import compare
 from mavpilot.sysid import segments as sg
 from mavpilot.sysid import validate as va
 from mavpilot.sysid import wing_oe as wo
@@ -215,14 +216,16 @@ def _fit_yaw(sets, vehicle, models: dict, report: dict, noise_order: int) -> Non
         models["r_dD"], report["r_dD"] = m["r_dD"], r["r_dD"]
 
 
+def _real(roots: np.ndarray) -> np.ndarray:
+    """The real members of ``roots`` (complex array), as floats."""
+    return roots[np.abs(roots.imag) < 1e-9].real
+
+
 def _base_cancelling_zero(vehicle, name: str, pole_s: float) -> float | None:
     """The base file's real chain zero nearest ``pole_s`` if it nearly cancels one of the base's
     real poles (within :data:`WING_CANCEL_REL`), else None: only such a zero is worth fixing."""
-    zeros = wo.chain_zeros_s(vehicle, name)
-    real_z = zeros[np.abs(zeros.imag) < 1e-9].real
-    tf = vehicle.tf(name)
-    poles = wo.model_poles_s((None, np.asarray(tf.den, float), tf.dt_s))
-    real_p = poles[np.abs(poles.imag) < 1e-9].real
+    real_z = _real(wo.chain_zeros_s(vehicle, name))
+    real_p = _real(wo.model_poles_s(compare.tf_tuple(vehicle, name)))
     if not (real_z.size and real_p.size):
         return None
     z = float(real_z[np.argmin(np.abs(real_z - pole_s))])
@@ -236,9 +239,7 @@ def _unidentified_real_pole(model, rep: dict, cr_max_percent: float):
     fitted model lies within :data:`WING_CANCEL_REL` of it (a near-cancelling pair, whose
     Cramer-Rao bound understates the error: measured 8 % for a pole 29 % off).
     """
-    num, den, T = model
-    zeros = np.log(np.roots(np.trim_zeros(np.asarray(num, float), "f")).astype(complex)) / T
-    real_z = zeros[np.abs(zeros.imag) < 1e-9].real
+    real_z = _real(wo.model_zeros_s(model))
     for p, cr in zip((complex(p) for p in rep["poles_s"]), rep["cr_poles_percent"]):
         if abs(p.imag) > 1e-9:
             continue

@@ -85,7 +85,7 @@ def to_discrete(fit: oe.OeFit, k_map: float, z_map: float, dt_s: float):
 
 def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
                noise_order: int = 0, fixed_zeros=None) -> tuple[dict, dict]:
-    """(models, report) of (7) ``q_dA`` and (8) ``p_dD`` from prepared Euler-rate segments.
+    """(models, report) of (7) ``q_dA``, (8) ``p_dD`` (and (9) ``r_dD``) from prepared Euler-rate segments.
 
     Parameters
     ----------
@@ -140,9 +140,8 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
         report[name] = {"num": num.tolist(), "den": den.tolist(), "dt_s": T,
                         "poles": [str(np.round(p, 4)) for p in np.exp(poles_s * T)],
                         "poles_s": [str(np.round(p, 4)) for p in poles_s],
-                        "fixed_poles_s": [float(np.real(p)) if abs(np.imag(p)) < 1e-12 else str(np.round(p, 4))
-                                          for p in extra],
-                        "fixed_zeros_s": [float(np.real(z)) for z in zeros],
+                        "fixed_poles_s": [_root_for_report(p) for p in extra],
+                        "fixed_zeros_s": [_root_for_report(z) for z in zeros],
                         "dc_gain": fit.dc_gain / map_dc, "cr_dc_percent": fit.cr_dc_percent,
                         "cr_poles_percent": fit.cr_poles_percent.tolist(), "sigma": fit.sigma,
                         "dropped_b3": dropped, "records": len(recs), "method": "pem" if noise_order else "oe",
@@ -150,10 +149,22 @@ def fit_models(sets, vehicle, fixed_poles=None, start_poles=None, names=None,
     return models, report
 
 
+def _root_for_report(x):
+    """A fixed pole or zero for the report: a float if real, else its rounded complex as text."""
+    return float(np.real(x)) if abs(np.imag(x)) < 1e-12 else str(np.round(complex(x), 4))
+
+
 def model_poles_s(num_den_dt) -> np.ndarray:
     """Continuous poles ``ln(z)/T`` of a 5 Hz (num, den, dt) model (for comparisons)."""
     _, den, T = num_den_dt
     return np.log(np.roots(den).astype(complex)) / T
+
+
+def model_zeros_s(num_den_dt) -> np.ndarray:
+    """Continuous zeros ``ln(z)/T`` of a 5 Hz (num, den, dt) model (its zeros at z = 0 left out)."""
+    num, _, T = num_den_dt
+    z = np.roots(np.trim_zeros(np.asarray(num, float), "f"))
+    return np.log(z[z != 0].astype(complex)) / T
 
 
 def model_dc(num_den_dt) -> float:
@@ -164,15 +175,11 @@ def model_dc(num_den_dt) -> float:
 def chain_s(vehicle, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(num, den) in s of the continuous angle chain ``map * model`` (vehicle file, 5 Hz), ZOH d2c."""
     import control
-    from scipy.linalg import logm
+
+    from mavpilot.control.transfer import d2c_zoh
 
     map_name = OE_MODELS[name][2]
-    d = control.ss(control.series(vehicle.tf(map_name).as_control(), vehicle.tf(name).as_control()))
-    n, T = d.A.shape[0], d.dt
-    aug = np.eye(n + 1)
-    aug[:n, :n], aug[:n, n:] = d.A, d.B
-    L = np.real(logm(aug)) / T
-    c = control.ss2tf(control.ss(L[:n, :n], L[:n, n:], d.C, d.D))
+    c = d2c_zoh(control.series(vehicle.tf(map_name).as_control(), vehicle.tf(name).as_control()))
     return np.asarray(c.num[0][0], float), np.asarray(c.den[0][0], float)
 
 
