@@ -6,6 +6,7 @@ Usage::
     python tools/sysid_pipeline.py FLIGHT.tlog --vehicle heli --out heli_id.toml [--plots DIR]
     python tools/sysid_pipeline.py wing.tlog --vehicle elevon --out wing_id.toml --validate-log other.tlog
     python tools/sysid_pipeline.py FLIGHT.tlog --vehicle heli --out heli_id.toml --reference heli
+    python tools/sysid_pipeline.py yaw.tlog --vehicle elevon --out wing_id.toml --fit-yaw --reference elevon
 
 The same steps as ``mavpilot sysid segments|fit|validate``; prints one JSON
 report (segments, fitted parameters with Cramer-Rao bounds or ARX poles, the
@@ -34,6 +35,9 @@ def main(argv=None) -> int:
     p.add_argument("--wing-method", choices=["pem", "oe", "arx"], default="pem",
                    help="wing: prediction error (AR noise model) or output error on Euler rates "
                         "(pem, oe) or ARX on gyro rates (arx)")
+    p.add_argument("--fit-yaw", action="store_true",
+                   help="wing pem/oe: also fit (9) from the yaw rate (a log whose yaw gyro follows it: a real "
+                        "wing, or `mavpilot fly --scenario sysid_yaw`)")
     p.add_argument("--reference", default=None, metavar="VEHICLE",
                    help="print the identified models' relative errors against this vehicle file "
                         "(in SITL: the plant's, e.g. heli or elevon)")
@@ -41,6 +45,7 @@ def main(argv=None) -> int:
 
     from mavpilot.models import VehicleFileError, load_vehicle
     from mavpilot.sysid import compare, pipeline, vehicle_out
+    from mavpilot.sysid import wing_oe as wo
     from mavpilot.sysid.segments import find_segments
 
     try:
@@ -55,7 +60,8 @@ def main(argv=None) -> int:
             new = vehicle_out.write_heli(base, A, B, args.out, {"log": args.log, "method": "freq"})
         elif args.wing_method in ("pem", "oe"):
             order = pipeline.WING_NOISE_ORDER if args.wing_method == "pem" else 0
-            models, fit = pipeline.fit_wing_oe(sets, base, noise_order=order)
+            names = list(wo.DEFAULT_MODELS) + (["r_dD"] if args.fit_yaw else [])
+            models, fit = pipeline.fit_wing_oe(sets, base, noise_order=order, names=names)
             new = vehicle_out.write_wing(base, models, args.out, {"log": args.log, "method": args.wing_method,
                                                                    "noise_order": order})
         else:
@@ -66,7 +72,8 @@ def main(argv=None) -> int:
         report["validation"] = pipeline.validate(vdata, new, args.plots, wing_outputs=outs)
         report["out"] = args.out
         if args.reference:
-            report["vs_reference"] = compare.reference_errors(new, load_vehicle(args.reference))
+            fitted = list(models) if base.kind != "helicopter" else None  # a model kept from the base is no result
+            report["vs_reference"] = compare.reference_errors(new, load_vehicle(args.reference), fitted)
     except (VehicleFileError, ValueError) as exc:  # LogError, NoExcitationError, FitError are ValueErrors
         print(f"sysid_pipeline: error: {exc}", file=sys.stderr)
         return 2

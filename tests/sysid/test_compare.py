@@ -14,6 +14,8 @@ def test_a_file_against_itself_has_no_error_and_kinds_must_match():
     assert set(h) >= {"Ar[p,p]", "Br[q,lon]", "yaw_poles", "yaw_dc"}
     w = compare.reference_errors(wing, wing)
     assert max(w["q_dA"]["pole_errors"]) == 0.0 and w["p_dD"]["dc_error"] == 0.0
+    assert set(w) == {"q_dA", "p_dD"}  # (9) only when it was fitted
+    assert set(compare.reference_errors(wing, wing, ["p_dD", "r_dD"])) == {"p_dD", "r_dD"}
     with pytest.raises(ValueError, match="cannot compare"):
         compare.reference_errors(heli, wing)
 

@@ -70,9 +70,11 @@ def wing_errors(identified, reference, names=("q_dA", "p_dD")) -> dict:
     return out
 
 
-def reference_errors(identified, reference) -> dict:
-    """:func:`heli_errors` or :func:`wing_errors` by the vehicle kind."""
+def reference_errors(identified, reference, wing_models=None) -> dict:
+    """:func:`heli_errors` or :func:`wing_errors` by the vehicle kind (``wing_models``: the
+    wing models to compare, default :func:`wing_errors`' (7) and (8))."""
     if identified.kind != reference.kind:
         raise ValueError(f"cannot compare a {identified.kind} with a {reference.kind} reference")
-    return heli_errors(identified, reference) if identified.kind == "helicopter" else wing_errors(
-        identified, reference)
+    if identified.kind == "helicopter":
+        return heli_errors(identified, reference)
+    return wing_errors(identified, reference, *([tuple(wing_models)] if wing_models else []))
