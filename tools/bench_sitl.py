@@ -10,10 +10,15 @@
    the wing in its hand-launched flight. Median of ``--runs`` runs; the
    target is 100x for the helicopter. Also prints each process's CPU time
    per control step (from /proc, over the same window; it includes the
-   polling of ``--cpu auto``, so it is not the compute).
+   polling of ``--cpu auto``, so it is not the compute) and the ground
+   station's own, which on a 2-CPU machine it takes from the autopilot's
+   CPU; then the same with the ground station reading nothing, and (when
+   the ``mavsdk`` package is installed, ``--no-mavsdk`` to skip) with
+   MAVSDK, a compiled client, as the one reading.
 2. Where a lockstep step goes: the same plant endpoint and hosted
-   autopilot (with one ground-station link) stepped in *one* process over a
-   socketpair give the compute per step with no process switch; two
+   autopilot (with one ground-station link), flying as in 1, stepped in
+   *one* process over a socketpair give the compute per step with no
+   process switch; two
    processes bouncing a HIL-sized frame over loopback TCP give the cost of
    the two hand-overs a lockstep step needs: blocking across CPUs, blocking
    on one CPU, and polling across CPUs (what ``mavpilot sitl --cpu auto``
@@ -107,6 +112,7 @@ def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[
         names = {pid: ("plant" if " sitl " in f" {cmd} " or "-m sitl" in cmd else "autopilot")
                  for pid, cmd in s.child_commands().items()}
         cpu0 = None
+        own0 = 0.0
         t_first = None
         wall0 = time.monotonic()
         next_hb = wall0
@@ -125,10 +131,12 @@ def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[
                 if t_first is None:
                     t_first = (boot_ms, time.monotonic())
                     cpu0 = _cpu_s(list(names))
+                    own0 = time.process_time()
         wall = time.monotonic() - t_first[1]
         cpu1 = _cpu_s(list(names))
         steps = max(1.0, (boot_ms - t_first[0]) / 1000.0 / STEP_S.get(vehicle, 1 / 50))
         per_step = {names[p]: (cpu1[p] - cpu0[p]) / steps * 1e6 for p in names}
+        per_step["this ground station"] = (time.process_time() - own0) / steps * 1e6
         b0, t0 = _latest_boot_ms(m), time.monotonic()
         time.sleep(seconds)
         b1 = _latest_boot_ms(m)
@@ -138,12 +146,56 @@ def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[
         s.stop()
 
 
+def mavsdk_speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, float]:
+    """(simulated s per wall s, the client's CPU us per control step) with MAVSDK, a compiled
+    (C++) ground-station library, as the only client reading the telemetry: the helicopter
+    takes off through a pymavlink link on a second port that is then closed, and the
+    simulation clock is MAVSDK's attitude ``timestamp_us`` (the vehicle's time_boot)."""
+    from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
+    from mavsdk.plugins.telemetry import Telemetry
+
+    s = start_sitl(vehicle, log_dir, speedup=0, n_extra_outs=1)
+    sdk = None
+    try:
+        m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{s.extra_ports[0]}", source_system=246,
+                                       source_component=190)
+        if m.wait_heartbeat(timeout=60) is None:
+            raise RuntimeError(f"no heartbeat from SITL:\n{s.log()}")
+        if vehicle == "heli":
+            with contextlib.redirect_stdout(io.StringIO()):
+                pymavlink_flight.tune(m, "FS_BATT_ACT", 0)
+                pymavlink_flight.wait_prearm(m)
+                pymavlink_flight.takeoff(m, HOVER_ALT_M)
+        m.close()
+        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        if sdk.add_any_connection(f"udpin://127.0.0.1:{s.gcs_port}") != ConnectionResult.SUCCESS:
+            raise RuntimeError("MAVSDK could not open its UDP port")
+        system = sdk.first_autopilot(20.0)
+        if system is None:
+            raise RuntimeError(f"MAVSDK found no autopilot:\n{s.log()}")
+        tel = Telemetry(system)
+        time.sleep(1.0)  # let its plugins subscribe and its rates settle
+        us0, t0, c0 = tel.attitude_euler().timestamp_us, time.monotonic(), time.process_time()
+        time.sleep(seconds)
+        us1, t1, c1 = tel.attitude_euler().timestamp_us, time.monotonic(), time.process_time()
+        sim_s = (us1 - us0) * 1e-6
+        return sim_s / (t1 - t0), (c1 - c0) / max(1.0, sim_s / STEP_S.get(vehicle, 1 / 50)) * 1e6
+    finally:
+        if sdk is not None:
+            sdk.destroy()
+        s.stop()
+
+
 def compute_per_step(vehicle: str, steps: int = 3000) -> float:
-    """CPU us per control step of plant + autopilot + its GCS tick in one process (no switches)."""
+    """CPU us per control step of plant + autopilot + its GCS tick in one process (no switches),
+    in the flight the speed runs measure: the helicopter armed in GUIDED and hovering at
+    ``HOVER_ALT_M`` after its take-off (on the ground, disarmed, the law does almost nothing),
+    the wing in its hand-launched flight."""
     import socket
 
     from mavpilot.autopilot import Autopilot
     from mavpilot.autopilot_host import HostedVehicle, SocketIO
+    from mavpilot.commander.modes import ModeTable
     from mavpilot.models import load_vehicle
     from mavpilot.params import ParamStore
     from sitl.plant_server import VehicleEndpoint
@@ -161,25 +213,42 @@ def compute_per_step(vehicle: str, steps: int = 3000) -> float:
     class _Sim(SocketIO):
         sock, address = ap_sock, "socketpair"
 
-    hv = HostedVehicle(Autopilot(v, None, ParamStore(), world.home), _Sim(),
-                       [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"], 1)
+    ap = Autopilot(v, None, ParamStore(), world.home)
+    hv = HostedVehicle(ap, _Sim(), [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"], 1)
+    rate_hz = round(1.0 / STEP_S[vehicle])
+
+    def step() -> None:
+        ep.send()
+        hv.serve()
+        hv.gcs.tick(hv.t_us)
+        ep.step(ep.actuators()[-1])
+        try:
+            while True:
+                gcs.recv(65536)
+        except BlockingIOError:
+            pass
+
     try:
         hv.hello()
         ep._wait_heartbeat()
         ep.pack()
-        t0 = 0.0
-        for k in range(steps + 200):
-            if k == 200:
-                t0 = time.thread_time()
-            ep.send()
-            hv.serve()
-            hv.gcs.tick(hv.t_us)
-            ep.step(ep.actuators()[-1])
-            try:
-                while True:
-                    gcs.recv(65536)
-            except BlockingIOError:
-                pass
+        warm = 200
+        if vehicle == "heli":  # GUIDED, arm once the pre-arm checks pass, take off, settle
+            guided = ModeTable(ap.kind).number("GUIDED")
+            k = 0
+            while not (ap.status is not None and ap.status.armed):
+                step()
+                k += 1
+                if k % rate_hz == 0 and ap.set_mode(guided)[0] == 0 and ap.arm(True)[0] == 0:
+                    ap.takeoff(HOVER_ALT_M)
+                if k > 120 * rate_hz:
+                    raise RuntimeError("compute_per_step: the helicopter never armed")
+            warm = 30 * rate_hz
+        for _ in range(warm):
+            step()
+        t0 = time.thread_time()
+        for _ in range(steps):
+            step()
         return (time.thread_time() - t0) / steps * 1e6
     finally:
         hv.close()
@@ -266,7 +335,13 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--commands", type=int, default=100)
     p.add_argument("--vehicles", default="heli,elevon")
+    p.add_argument("--mavsdk", action=argparse.BooleanOptionalAction, default=None,
+                   help="also measure with MAVSDK as the ground station (default: when installed)")
     args = p.parse_args(argv)
+    if args.mavsdk is None:
+        import importlib.util
+
+        args.mavsdk = importlib.util.find_spec("mavsdk") is not None
     log_dir = Path(tempfile.mkdtemp(prefix="bench_sitl_"))
     print("lockstep speed with a ground station attached (simulated s per wall s)")
     print(f"  ({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} before the runs)")
@@ -274,13 +349,18 @@ def main(argv=None) -> int:
         results = [speed_run(vehicle, args.seconds, log_dir) for _ in range(args.runs)]
         ratios = [r for r, _, _ in results]
         runs = ", ".join(f"{r:.1f}" for r in ratios)
-        cpu = {k: statistics.median(c[k] for _, c, _ in results if k in c) for k in ("plant", "autopilot")
-               if any(k in c for _, c, _ in results)}
+        cpu = {k: statistics.median(c[k] for _, c, _ in results if k in c)
+               for k in ("plant", "autopilot", "this ground station") if any(k in c for _, c, _ in results)}
         cpu_txt = ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
         state = f"hovering at {HOVER_ALT_M:g} m" if vehicle == "heli" else "flying"
-        print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}   ({state}; "
-              f"CPU us/step incl. polling, median: {cpu_txt})")
+        print(f"  {vehicle:7s} median {statistics.median(ratios):6.1f}x   runs: {runs}   ({state}; a pymavlink "
+              f"GCS reading everything; CPU us/step, median, incl. polling: {cpu_txt})")
         print(f"  {'':7s} with the GCS reading nothing: median {statistics.median(u for _, _, u in results):6.1f}x")
+        if args.mavsdk:
+            sdk = [mavsdk_speed_run(vehicle, args.seconds, log_dir) for _ in range(args.runs)]
+            print(f"  {'':7s} with MAVSDK (C++) reading: median {statistics.median(r for r, _ in sdk):6.1f}x   "
+                  f"runs: {', '.join(f'{r:.1f}' for r, _ in sdk)}   (its CPU "
+                  f"{statistics.median(c for _, c in sdk):.0f} us/step)")
     print("\nwhere a lockstep step goes (CPU us per step; median of --runs)")
     rt = {mode: statistics.median(switch_round_trip_us(mode=mode) for _ in range(args.runs))
           for mode in ("block", "one-cpu", "poll")}
@@ -289,8 +369,8 @@ def main(argv=None) -> int:
           f"(mavpilot sitl --cpu auto)")
     for vehicle in args.vehicles.split(","):
         c = statistics.median(compute_per_step(vehicle) for _ in range(args.runs))
-        print(f"  {vehicle:7s} compute in one process {c:6.0f} us (= {STEP_S[vehicle] * 1e6 / c:5.1f}x with free "
-              f"switches)")
+        print(f"  {vehicle:7s} compute in one process {c:6.0f} us (= {STEP_S[vehicle] * 1e6 / c:5.1f}x run serially "
+              f"with free switches; two processes overlap part of it)")
     if args.commands <= 0:
         return 0
     print("\ncommand-to-ACK latency at 1x (wall ms)")
