@@ -33,10 +33,24 @@ from pymavlink import mavutil
 from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned
 
 
+_UDP_HANDED_OUT: set[int] = set()
+
+
 def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A loopback UDP port nobody has bound, never one this process handed out before.
+
+    The kernel may give the same ephemeral port to the next ``bind(0)`` once
+    it is released; a SITL's outs are bound by their listeners only later, so
+    two calls must not return one port (both links would land on it).
+    """
+    for _ in range(100):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        if port not in _UDP_HANDED_OUT:
+            _UDP_HANDED_OUT.add(port)
+            return port
+    raise RuntimeError("no fresh loopback UDP port in 100 tries")
 
 
 def _tcp_port_free(port: int) -> bool:
