@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from mavpilot.laws import heli_common as hc
-from mavpilot.laws.heli_cascaded import LiftOffRamp
 from mavpilot.models import load_vehicle
 from mavpilot.topics import ControlMode, TrajectorySetpoint, VehicleState
 
@@ -192,21 +191,3 @@ def test_take_off_breaks_ground_contact_despite_a_tilt_estimate_error(skid_take_
     for tilt in ((0.0, 0.0), (-1.3, 1.1), (0.0, -2.0), (2.0, 0.0)):
         t_off, _ = skid_take_off("cascaded", tilt, None, duration_s=3.0)
         assert t_off is not None and t_off < 1.5, tilt
-
-
-def test_lift_off_ramp_is_used_once_per_arming_and_released():
-    ramp = LiftOffRamp()
-    ramp.rate_per_s, ramp.max, ramp.lift_m = 0.05, 0.15, 0.5
-    dt = 0.02
-    extra = [ramp.update(0.0, 0.0, -1.0, dt) for _ in range(100)]  # 2 s on the skids
-    assert extra[-1] == pytest.approx(0.1)
-    assert max(ramp.update(0.0, 0.0, -1.0, dt) for _ in range(200)) == pytest.approx(0.15)  # clamped
-    # climbing at half the command or more: released, not grown
-    assert ramp.update(-0.1, -0.6, -1.0, dt) == pytest.approx(0.15 - 0.001)
-    ramp.update(-0.6, -0.2, -1.0, dt)  # 0.6 m above the ramp's start: airborne
-    assert ramp.airborne
-    vals = [ramp.update(-1.0, 0.0, -1.0, dt) for _ in range(200)]  # slow climb in the air
-    assert vals[-1] == 0.0 and all(b <= a for a, b in zip(vals, vals[1:]))  # the seed's loop alone
-    ramp.reset()  # armed again
-    assert not ramp.airborne and ramp.update(0.0, 0.0, -1.0, dt) == pytest.approx(0.001)
-    assert ramp.update(0.0, 0.0, 0.5, dt) == 0.0  # descent or hold commanded: nothing added

@@ -20,7 +20,7 @@ yaw law with gyro-state and disturbance observer (:class:`heli_common.YawLoop`),
 collective from the filtered baro climb rate with an altitude hold, and
 roll/pitch references from the AttitudeSetpoint plus the hover trim learnt
 with GPS (:class:`heli_common.TrimLearner`), and the cascaded law's
-once-per-arming take-off collective ramp (:class:`heli_cascaded.LiftOffRamp`,
+once-per-arming take-off collective ramp (:class:`heli_liftoff.LiftOffRamp`,
 ``HLQG_LIFT_*``): the fall-back's P-only collective is capped at
 ``|HLQG_FB_KV_Z| * climb rate`` and, as in the cascaded law, a ~1 deg
 estimated-tilt cyclic on the skids outweighs it. The LQR path needs no ramp
@@ -42,7 +42,7 @@ import numpy as np
 
 from mavpilot.laws import heli_common as hc
 from mavpilot.laws.base import Law
-from mavpilot.laws.heli_cascaded import LiftOffRamp, lift_rows
+from mavpilot.laws.heli_liftoff import LiftOffRamp, lift_rows
 from mavpilot.topics import ActuatorControls
 
 _ROWS = [
