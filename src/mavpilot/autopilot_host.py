@@ -246,9 +246,46 @@ def run_host(vehicles: list[HostedVehicle]) -> None:
         poller.close()
 
 
+def load_spec(path: str) -> dict:
+    """The host spec at ``path``, checked: CliError naming the file, member and field at fault."""
+    try:
+        spec = json.loads(Path(path).read_text())
+    except ValueError as exc:
+        raise CliError(f"{path}: not JSON ({exc})") from None
+    members = spec.get("members") if isinstance(spec, dict) else None
+    if not isinstance(members, list) or not members:
+        raise CliError(f"{path}: needs a non-empty \"members\" list")
+    for i, m in enumerate(members):
+        check_member(m, f"{path}: member {i}")
+    return spec
+
+
+def check_member(member, where: str) -> None:
+    """Raise CliError (prefixed ``where``) unless ``member`` has the fields the module docstring lists."""
+    if not isinstance(member, dict):
+        raise CliError(f"{where}: expected an object, got {type(member).__name__}")
+    for key, kind, what in (("index", int, "an integer"), ("vehicle", str, "a string"), ("sim", str, "a string")):
+        if key not in member:
+            raise CliError(f"{where}: missing \"{key}\"")
+        if not isinstance(member[key], kind) or isinstance(member[key], bool):
+            raise CliError(f"{where}: \"{key}\" must be {what}, got {member[key]!r}")
+    if not 0 <= member["index"] <= 254:
+        raise CliError(f"{where}: \"index\" {member['index']} is outside 0..254 (sysid = index + 1)")
+    home = member.get("home")
+    if home is not None and not (isinstance(home, list) and len(home) == 3
+                                 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in home)):
+        raise CliError(f"{where}: \"home\" must be [lat, lon, alt], got {home!r}")
+    outs = member.get("outs", [])
+    if not (isinstance(outs, list) and all(isinstance(o, str) for o in outs)):
+        raise CliError(f"{where}: \"outs\" must be a list of link addresses, got {outs!r}")
+    if member.get("law") is not None and not isinstance(member["law"], str):
+        raise CliError(f"{where}: \"law\" must be a law name or null, got {member['law']!r}")
+
+
 def build_vehicle(member: dict, params_file: str | None, tlog_dir: str | None, signing_key: str | None,
                   sim_factory, flight_log_dir: str | None = None) -> HostedVehicle:
-    """A HostedVehicle from one spec member (see the module docstring)."""
+    """A HostedVehicle from one spec member (see the module docstring; :func:`check_member`)."""
+    check_member(member, f"member {member.get('index', '?') if isinstance(member, dict) else '?'}")
     vehicle = load_vehicle(member["vehicle"])
     home = GeoOrigin(*member["home"]) if member.get("home") else DEFAULT_HOME
     sysid = int(member["index"]) + 1
@@ -279,7 +316,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     try:
-        spec = json.loads(Path(args.spec).read_text())
+        spec = load_spec(args.spec)
         for m in spec["members"]:
             vehicles.append(build_vehicle(m, spec.get("params"), spec.get("tlog_dir"), spec.get("signing_key"),
                                           lambda addr: open_sim_link(addr, connect_attempts=600),
