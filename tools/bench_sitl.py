@@ -56,11 +56,25 @@ MAV = mavutil.mavlink
 HOVER_ALT_M = 10.0
 
 
-def _connect(s):
-    m = mavutil.mavlink_connection(s.url(), source_system=246, source_component=190)
+def _connect(s, port: int | None = None):
+    """A pymavlink link to SITL ``s`` (its GCS port, or ``port``), after the first heartbeat."""
+    m = mavutil.mavlink_connection(s.url(port), source_system=246, source_component=190)
     if m.wait_heartbeat(timeout=60) is None:
         raise RuntimeError(f"no heartbeat from SITL:\n{s.log()}")
     return m
+
+
+def _fly_to_measure(m, vehicle: str) -> None:
+    """Put the vehicle in the flight the speed is measured in: the helicopter hovering at
+    ``HOVER_ALT_M`` after the example's take-off; the wing is already flying."""
+    if vehicle != "heli":
+        return
+    with contextlib.redirect_stdout(io.StringIO()):  # the example narrates its steps
+        # A long window is several minutes of flight: keep hovering through the
+        # low-battery warning instead of landing (which is cheaper to simulate).
+        pymavlink_flight.tune(m, "FS_BATT_ACT", 0)
+        pymavlink_flight.wait_prearm(m)
+        pymavlink_flight.takeoff(m, HOVER_ALT_M)
 
 
 STEP_S = {"heli": 1 / 50, "elevon": 1 / 30}
@@ -102,13 +116,7 @@ def speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float, dict[
     s = start_sitl(vehicle, log_dir, speedup=0)
     try:
         m = _connect(s)
-        if vehicle == "heli":
-            with contextlib.redirect_stdout(io.StringIO()):  # the example narrates its steps
-                # A long window is several minutes of flight: keep hovering through the
-                # low-battery warning instead of landing (which is cheaper to simulate).
-                pymavlink_flight.tune(m, "FS_BATT_ACT", 0)
-                pymavlink_flight.wait_prearm(m)
-                pymavlink_flight.takeoff(m, HOVER_ALT_M)
+        _fly_to_measure(m, vehicle)
         names = {pid: ("plant" if " sitl " in f" {cmd} " or "-m sitl" in cmd else "autopilot")
                  for pid, cmd in s.child_commands().items()}
         cpu0 = None
@@ -157,15 +165,8 @@ def mavsdk_speed_run(vehicle: str, seconds: float, log_dir: Path) -> tuple[float
     s = start_sitl(vehicle, log_dir, speedup=0, n_extra_outs=1)
     sdk = None
     try:
-        m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{s.extra_ports[0]}", source_system=246,
-                                       source_component=190)
-        if m.wait_heartbeat(timeout=60) is None:
-            raise RuntimeError(f"no heartbeat from SITL:\n{s.log()}")
-        if vehicle == "heli":
-            with contextlib.redirect_stdout(io.StringIO()):
-                pymavlink_flight.tune(m, "FS_BATT_ACT", 0)
-                pymavlink_flight.wait_prearm(m)
-                pymavlink_flight.takeoff(m, HOVER_ALT_M)
+        m = _connect(s, s.extra_ports[0])
+        _fly_to_measure(m, vehicle)
         m.close()
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         if sdk.add_any_connection(f"udpin://127.0.0.1:{s.gcs_port}") != ConnectionResult.SUCCESS:
