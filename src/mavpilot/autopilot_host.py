@@ -284,8 +284,7 @@ def check_member(member, where: str) -> None:
 
 def build_vehicle(member: dict, params_file: str | None, tlog_dir: str | None, signing_key: str | None,
                   sim_factory, flight_log_dir: str | None = None) -> HostedVehicle:
-    """A HostedVehicle from one spec member (see the module docstring; :func:`check_member`)."""
-    check_member(member, f"member {member.get('index', '?') if isinstance(member, dict) else '?'}")
+    """A HostedVehicle from one spec member, as :func:`load_spec` checked it."""
     vehicle = load_vehicle(member["vehicle"])
     home = GeoOrigin(*member["home"]) if member.get("home") else DEFAULT_HOME
     sysid = int(member["index"]) + 1
