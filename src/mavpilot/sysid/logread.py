@@ -206,7 +206,7 @@ def read_log(path: str | Path, rate_hz: float = 50.0, input_names=None, act_min=
         ti, G = _unique(np.array([m.time_usec * 1e-6 for m in imu]),
                         np.array([(m.xgyro, m.ygyro, m.zgyro) for m in imu]))
         for k, name in enumerate(("gyro_p", "gyro_q", "gyro_r")):
-            out[name] = np.interp(t, ti, G[:, k])
+            out[name] = interp(ti, G[:, k])
     else:
         for name in ("gyro_p", "gyro_q", "gyro_r"):
             out[name] = np.full(t.size, np.nan)
