@@ -2,10 +2,12 @@
 
 Each vehicle's World is served on its own TCP port (``4560 + instance``);
 its autopilot connects and sends a HEARTBEAT; from then on the plant sends,
-every control step, a HIL_GPS when one is due, a HIL_STATE_QUATERNION
-(truth) at ``truth_rate_hz`` and the HIL_SENSOR (whose ``time_usec`` is the
-simulation clock) last, so an autopilot that acts on HIL_SENSOR has already
-read everything else of that step.
+every control step, in one write: a HIL_GPS when one is due, BATTERY_STATUS
+at ``battery_rate_hz``, the HIL_SENSOR (whose ``time_usec`` is the simulation
+clock), so an autopilot that acts on HIL_SENSOR has already read everything
+its tick uses, and last the HIL_STATE_QUATERNION (truth) at
+``truth_rate_hz``: truth is only relayed to ground stations, so the
+autopilot answers the sensor sample before it decodes the truth.
 
 One process can serve a whole team on one clock: at each tick every vehicle
 whose step is due (helicopters at 50 Hz, wings at 30 Hz, on one integer
@@ -166,18 +168,18 @@ class VehicleEndpoint:
         print(f"plant: sysid {self.sysid}: {self.serial.describe()} plugged in again", file=sys.stderr, flush=True)
 
     def pack(self) -> None:
-        """Sample the sensors at step ``k`` and pack its frames (sensor last)."""
+        """Sample the sensors at step ``k`` and pack its frames (in the module docstring's order)."""
         world, k, w = self.world, self.k, self.writer
         imu, gps = world.sample_sensors(k * self.dt_us)
         parts = []
         if gps is not None:
             parts.append(hil.gps_frame(w, gps))
-        if k % self.truth_every == 0:
-            parts.append(w.message(truth_to_msg(world.truth, world.home)))
         if self.battery_every and k % self.battery_every == 0:
             b = world.battery_reading()
             parts.append(w.message(hil.battery_to_msg(b.voltage_v, b.current_a, b.remaining_frac)))
         parts.append(w.sensor(imu))
+        if k % self.truth_every == 0:
+            parts.append(w.message(truth_to_msg(world.truth, world.home)))
         self.frame = b"".join(parts)
 
     def send(self) -> None:

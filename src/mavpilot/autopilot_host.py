@@ -160,7 +160,9 @@ class HostedVehicle:
             return False
         ticked = False
         ap = self.ap
-        for mid, f in self.reader.feed(data):
+        # Lazily decoded: the answer to a HIL_SENSOR goes out before what follows it in
+        # the read (the plant's truth) costs any parsing.
+        for mid, f in self.reader.messages(data):
             if mid == hil.HIL_SENSOR_ID:
                 if f.time_usec <= self._last_sensor_us:
                     # A sample we already answered (the plant re-sent it after a lost

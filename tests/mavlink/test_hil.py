@@ -99,3 +99,15 @@ def test_frame_reader_splits_fragments_resyncs_and_decodes_like_pymavlink():
     assert out[1][1].get_type() == "HEARTBEAT"
     act = hil.msg_to_actuators(out[2][1], 3)
     assert act.armed is False and act.controls.tolist() == pytest.approx([0.25, -0.5, 0.0])
+
+
+def test_frame_reader_messages_decodes_lazily_one_message_per_step():
+    w = hil.FrameWriter(1, 1)
+    bad = bytearray(w.sensor(_sample(12.0)))
+    bad[12] ^= 0xFF
+    r = hil.FrameReader()
+    it = r.messages(w.sensor(_sample(math.nan)) + bytes(bad) + w.actuators(ActuatorControls(3, np.zeros(2), True)))
+    assert next(it)[0] == hil.HIL_SENSOR_ID
+    assert r.crc_errors == 0  # what follows the first message is not parsed yet
+    assert [mid for mid, _ in it] == [hil.HIL_ACTUATOR_CONTROLS_ID]
+    assert r.crc_errors >= 1

@@ -30,6 +30,7 @@ class _FakeAutopilot:
         self.w, self.r = hil.FrameWriter(sysid, 1), hil.FrameReader()
         self.n_act = n_act
         self.sensors, self.gps, self.truth, self.battery = [], 0, 0, []
+        self.reads = []  # message ids of each read
         from pymavlink.dialects.v20 import ardupilotmega as m
         self.sock.sendall(self.w.message(m.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3)))
 
@@ -38,7 +39,9 @@ class _FakeAutopilot:
             data = self.sock.recv(65536)
             if not data:
                 return
-            for mid, f in self.r.feed(data):
+            msgs = self.r.feed(data)
+            self.reads.append([mid for mid, _ in msgs])
+            for mid, f in msgs:
                 if mid == hil.HIL_SENSOR_ID:
                     s = hil.msg_to_sensor(f)
                     self.sensors.append((s.timestamp_us, tuple(s.accel_body_m_s2)))
@@ -67,6 +70,18 @@ def _fly(duration_s: float, seed: int = 3):
     for th in threads:
         th.join(10)
     return result.get("rc"), aps
+
+
+def test_each_step_sends_gps_and_battery_before_the_sensor_sample_and_truth_after_it():
+    _, aps = _fly(1.0)
+    for ap in aps:
+        steps = [ids for ids in ap.reads if hil.HIL_SENSOR_ID in ids]
+        assert len(steps) == len(ap.sensors)  # one write per step, read whole on loopback
+        for ids in steps:
+            k = ids.index(hil.HIL_SENSOR_ID)
+            assert set(ids[:k]) <= {hil.HIL_GPS_ID, hil.BATTERY_STATUS_ID}
+            assert ids[k + 1:] in ([], [115])  # HIL_STATE_QUATERNION (truth) last
+        assert any(ids[-1] == 115 for ids in steps) and any(ids[0] == hil.HIL_GPS_ID for ids in steps)
 
 
 def test_mixed_team_runs_each_vehicle_at_its_rate_on_one_clock():

@@ -153,10 +153,14 @@ class FrameWriter:
 
 
 class FrameReader:
-    """Splits a byte stream into pymavlink messages: :meth:`feed` returns ``(msgid, msg)``.
+    """Splits a byte stream into pymavlink messages, as ``(msgid, msg)`` pairs.
 
-    Frames with a bad CRC or that do not parse are skipped and counted in
-    ``crc_errors``; the parser resynchronises on the next start byte.
+    :meth:`messages` decodes lazily, one message per step of the iteration,
+    so a caller can act on the first message of a read (the plant's
+    HIL_SENSOR) before the parser spends time on the rest; :meth:`feed`
+    returns them all. Frames with a bad CRC or that do not parse are skipped
+    and counted in ``crc_errors``; the parser resynchronises on the next
+    start byte.
     """
 
     def __init__(self) -> None:
@@ -164,14 +168,18 @@ class FrameReader:
         self._mav.robust_parsing = True
         self.crc_errors = 0
 
-    def feed(self, data: bytes) -> list:
-        out = []
-        for m in self._mav.parse_buffer(data) or []:
+    def messages(self, data: bytes):
+        """Iterate ``(msgid, msg)`` over what ``data`` completes (pymavlink's parse_buffer, lazily)."""
+        m = self._mav.parse_char(data)
+        while m is not None:
             if isinstance(m, mavlink2.MAVLink_bad_data):
                 self.crc_errors += 1
-                continue
-            out.append((m.get_msgId(), m))
-        return out
+            else:
+                yield m.get_msgId(), m
+            m = self._mav.parse_char(b"")
+
+    def feed(self, data: bytes) -> list:
+        return list(self.messages(data))
 
 
 def gps_frame(w: FrameWriter, s: GpsSample) -> bytes:
