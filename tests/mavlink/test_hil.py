@@ -111,3 +111,15 @@ def test_frame_reader_messages_decodes_lazily_one_message_per_step():
     assert r.crc_errors == 0  # what follows the first message is not parsed yet
     assert [mid for mid, _ in it] == [hil.HIL_ACTUATOR_CONTROLS_ID]
     assert r.crc_errors >= 1
+
+
+def test_frame_writer_refills_its_message_objects_without_carrying_fields_over():
+    w, r = hil.FrameWriter(1, 1), hil.FrameReader()
+    frames = [w.actuators(ActuatorControls(1, np.array([0.5, -0.5, 0.25, 0.0]), True)),
+              w.actuators(ActuatorControls(2, np.array([0.1]), False), lockstep=False),
+              w.sensor(_sample(15.0)), w.sensor(_sample(math.nan))]
+    (_, a1), (_, a2), (_, s1), (_, s2) = r.feed(b"".join(frames))
+    assert a1.controls[:4] == pytest.approx([0.5, -0.5, 0.25, 0.0]) and a1.mode == hil.ARMED_FLAG and a1.flags == 1
+    assert a2.controls == pytest.approx([0.1] + [0.0] * 15) and (a2.mode, a2.flags, a2.time_usec) == (0, 0, 2)
+    assert hil.msg_to_sensor(s1).airspeed_m_s == pytest.approx(15.0, abs=1e-3)
+    assert math.isnan(hil.msg_to_sensor(s2).airspeed_m_s) and s2.diff_pressure == 0.0

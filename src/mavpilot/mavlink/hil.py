@@ -44,14 +44,26 @@ def isa_pressure_hpa(alt_m: float) -> float:
 
 
 def sensor_to_msg(s: SensorSample) -> mavlink2.MAVLink_hil_sensor_message:
-    g, a, m = s.gyro_body_rad_s, s.accel_body_m_s2, s.mag_body_gauss
+    msg = mavlink2.MAVLink_hil_sensor_message(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    fill_sensor(msg, s)
+    return msg
+
+
+def fill_sensor(msg: mavlink2.MAVLink_hil_sensor_message, s: SensorSample) -> None:
+    """Set every field of HIL_SENSOR ``msg`` from ``s`` (a writer re-packs one object each step)."""
     airspeed = s.airspeed_m_s
-    diff_hpa = 0.5 * RHO_SL_KG_M3 * airspeed * airspeed / 100.0 if math.isfinite(airspeed) else 0.0
-    flags = _ALL_FIELDS if math.isfinite(airspeed) else _ALL_FIELDS & ~0x400
-    return mavlink2.MAVLink_hil_sensor_message(
-        int(s.timestamp_us), float(a[0]), float(a[1]), float(a[2]),
-        float(g[0]), float(g[1]), float(g[2]), float(m[0]), float(m[1]), float(m[2]),
-        isa_pressure_hpa(s.baro_alt_m), diff_hpa, float(s.baro_alt_m), 20.0, flags, 0)
+    if math.isfinite(airspeed):
+        msg.diff_pressure = 0.5 * RHO_SL_KG_M3 * airspeed * airspeed / 100.0
+        msg.fields_updated = _ALL_FIELDS
+    else:
+        msg.diff_pressure, msg.fields_updated = 0.0, _ALL_FIELDS & ~0x400
+    a, g, m = s.accel_body_m_s2, s.gyro_body_rad_s, s.mag_body_gauss
+    msg.time_usec = int(s.timestamp_us)
+    msg.xacc, msg.yacc, msg.zacc = float(a[0]), float(a[1]), float(a[2])
+    msg.xgyro, msg.ygyro, msg.zgyro = float(g[0]), float(g[1]), float(g[2])
+    msg.xmag, msg.ymag, msg.zmag = float(m[0]), float(m[1]), float(m[2])
+    baro = float(s.baro_alt_m)
+    msg.abs_pressure, msg.pressure_alt, msg.temperature, msg.id = isa_pressure_hpa(baro), baro, 20.0, 0
 
 
 def msg_to_sensor(msg) -> SensorSample:
@@ -86,11 +98,19 @@ def msg_to_gps(msg) -> GpsSample:
 
 
 def actuators_to_msg(c: ActuatorControls, lockstep: bool = True) -> mavlink2.MAVLink_hil_actuator_controls_message:
-    controls = [0.0] * 16
-    for i, v in enumerate(c.controls[:16]):
-        controls[i] = float(v)
-    return mavlink2.MAVLink_hil_actuator_controls_message(
-        int(c.timestamp_us), controls, ARMED_FLAG if c.armed else 0, LOCKSTEP_FLAG if lockstep else 0)
+    msg = mavlink2.MAVLink_hil_actuator_controls_message(0, [0.0] * 16, 0, 0)
+    fill_actuators(msg, c, lockstep)
+    return msg
+
+
+def fill_actuators(msg: mavlink2.MAVLink_hil_actuator_controls_message, c: ActuatorControls,
+                   lockstep: bool = True) -> None:
+    """Set every field of HIL_ACTUATOR_CONTROLS ``msg`` from ``c`` (controls past the 16th dropped)."""
+    controls = np.asarray(c.controls, dtype=float).ravel()[:16].tolist()
+    msg.controls = controls + [0.0] * (16 - len(controls))
+    msg.time_usec = int(c.timestamp_us)
+    msg.mode = ARMED_FLAG if c.armed else 0
+    msg.flags = LOCKSTEP_FLAG if lockstep else 0
 
 
 def msg_to_actuators(msg, n: int) -> ActuatorControls:
@@ -131,10 +151,17 @@ HEARTBEAT_ID = mavlink2.MAVLINK_MSG_ID_HEARTBEAT
 
 
 class FrameWriter:
-    """Packs the simulator link's messages with one pymavlink MAVLink object (one sequence)."""
+    """Packs the simulator link's messages with one pymavlink MAVLink object (one sequence).
+
+    The every-step messages (HIL_SENSOR, HIL_ACTUATOR_CONTROLS) are one
+    message object each, refilled and re-packed: building a pymavlink
+    message costs as much again as packing it, on the lockstep's critical path.
+    """
 
     def __init__(self, sysid: int, compid: int) -> None:
         self.mav = mavlink2.MAVLink(None, srcSystem=int(sysid), srcComponent=int(compid))
+        self._sensor = sensor_to_msg(SensorSample(0, np.zeros(3), np.zeros(3), np.zeros(3), 0.0))
+        self._actuators = actuators_to_msg(ActuatorControls(0, np.zeros(0), False))
 
     def message(self, msg) -> bytes:
         """Any pymavlink message object, packed by this link's MAVLink object."""
@@ -146,10 +173,12 @@ class FrameWriter:
         return buf
 
     def sensor(self, s: SensorSample) -> bytes:
-        return self.message(sensor_to_msg(s))
+        fill_sensor(self._sensor, s)
+        return self.message(self._sensor)
 
     def actuators(self, c: ActuatorControls, lockstep: bool = True) -> bytes:
-        return self.message(actuators_to_msg(c, lockstep))
+        fill_actuators(self._actuators, c, lockstep)
+        return self.message(self._actuators)
 
 
 class FrameReader:
