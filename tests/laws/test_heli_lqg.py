@@ -63,7 +63,7 @@ def test_fallback_is_the_cascaded_attitude_loop(heli_sim):
     cas, lqg = heli_sim("cascaded").law, heli_sim("lqg").law
     np.testing.assert_allclose(lqg.fb_attitude.F, cas.attitude.F)
     np.testing.assert_allclose(lqg.fb_attitude.G, cas.attitude.G)
-    for a, b in zip(lqg.fb_yaw.matrices(), cas.yaw.matrices()):
+    for a, b in zip(lqg.yaw.matrices(), cas.yaw.matrices()):
         np.testing.assert_allclose(a, b)
 
 

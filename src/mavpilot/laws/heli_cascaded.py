@@ -24,7 +24,8 @@ references with the seed's gains ``Kv`` (< 0)::
     d_col     = -Kv_z  dw_b    (sinking too fast -> more collective, Zcol < 0)
 
 Modes: disarmed -> zeros; velocity and position closed when the mode asks
-and the estimator flags them valid; otherwise attitude-only (GPS lost):
+and the estimator flags them valid; otherwise attitude-only (GPS lost; both
+helicopter laws fly it from :class:`~mavpilot.laws.heli_law.HeliLaw`):
 roll/pitch from the AttitudeSetpoint (level by default) plus the hover trim
 attitude learnt while GPS held the vehicle (an addition, ``HCAS_TRIM_TAU``;
 the estimate's level is off by accel bias / g), altitude held on
@@ -39,12 +40,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from mavpilot.laws import heli_common as hc
-from mavpilot.laws.base import Law
-from mavpilot.laws.heli_liftoff import LiftOffRamp, lift_rows
-from mavpilot.topics import ActuatorControls
+from mavpilot.laws.heli_law import HeliLaw
+from mavpilot.laws.heli_liftoff import lift_rows
 
 _ROWS = [
     ("HCAS_RATE_HZ", "rate_hz", 10.0, 400.0, "Hz", "inner (and outer) loop rate"),
@@ -84,27 +83,15 @@ _ROWS = [
 _ROWS += lift_rows("HCAS")  # lift-off ramp (addition; see LiftOffRamp)
 
 
-class CascadedLaw(Law):
+class CascadedLaw(HeliLaw):
     """Seed's cascaded helicopter law; gains recomputed live on ``HCAS_*`` changes."""
 
     name = "cascaded"
 
     def __init__(self, vehicle, params) -> None:
         super().__init__(vehicle, params)
-        self._A, self._B, self._si, self._ii = hc.model(vehicle)
-        self.outer = hc.OuterLoop()
-        self.climb = hc.ClimbRateFromAlt(0.3)
-        self._psi_ref = 0.0
-        self._z_hold = 0.0
-        self._att_only = False
-        self._last_us: int | None = None
-        self._need_reset = True
-        self.yaw = hc.YawLoop()
-        self.trim = hc.TrimLearner()
-        self.lift = LiftOffRamp()
         self._vff_last = [math.nan] * 3
         self._acc_ff = [0.0, 0.0, 0.0]
-        self._u = [0.0, 0.0, 0.0, 0.0]
         self.redesign()
         params.subscribe(self._on_param, "HCAS_")
         params.subscribe(self._on_param, "HELI_S")
@@ -131,8 +118,7 @@ class CascadedLaw(Law):
         self.dt_s = 1.0 / p["HCAS_RATE_HZ"]
         self.attitude = hc.design_attitude(self._A, self._B, self._si, self._ii, p["HCAS_Q_ATT"],
                                            p["HCAS_Q_RATE"], p["HCAS_R_CYC"], self.dt_s)
-        self._F = self.attitude.F.tolist()
-        self._G = self.attitude.G.tolist()
+        self.att_F, self.att_G = self.attitude.F.tolist(), self.attitude.G.tolist()
         self.yaw_gains = (p["HCAS_YAW_KP"], p["HCAS_YAW_KR"], p["HCAS_YAW_KFB"])
         self.yaw.configure(self._A, self._B, self._si, self._ii, self.yaw_gains, p["HCAS_YAW_OBS"],
                            p["HCAS_YAW_DOB"], self.dt_s)
@@ -140,11 +126,12 @@ class CascadedLaw(Law):
         o.kp_xy, o.kp_z, o.ki_xy, o.ki_z = (p["HCAS_KP_XY"], p["HCAS_KP_Z"], p["HCAS_KI_XY"],
                                             p["HCAS_KI_Z"])
         o.i_max, o.v_xy_max, o.v_z_max = p["HCAS_I_MAX"], p["HCAS_VEL_MAX"], p["HCAS_VZ_MAX"]
-        self.kv_xy, self.kv_z, self.tilt_max = p["HCAS_KV_XY"], p["HCAS_KV_Z"], p["HCAS_TILT_MAX"]
+        self.kv_xy, self.kv_z = p["HCAS_KV_XY"], p["HCAS_KV_Z"]
+        self.att_kv_z, self.att_tilt_max_rad = self.kv_z, p["HCAS_TILT_MAX"]
         # Steady climb at w needs d_col = -Zw/Zcol * w: with the seed's P-only velocity loop
         # alone a commanded climb rate is reached only to ~30 %.
         iw, icol = self._si["w"], self._ii["d_col"]
-        self.col_ff = p["HCAS_COL_FF"] * -self._A[iw, iw] / self._B[iw, icol]
+        self.col_ff = self.att_col_ff = p["HCAS_COL_FF"] * -self._A[iw, iw] / self._B[iw, icol]
         self.climb.tau_s = p["HCAS_CLIMB_TAU"]
         self.trim.tau_s, self.trim.v_max_m_s = p["HCAS_TRIM_TAU"], p["HCAS_TRIM_VMAX"]
         self.acc_ff_gain, self.acc_ff_tau = p["HCAS_ACC_FF"], p["HCAS_ACC_FF_TAU"]
@@ -154,23 +141,9 @@ class CascadedLaw(Law):
 
     # -- run -----------------------------------------------------------------
     def reset(self, state) -> None:
-        self.outer.reset()
-        e = state.euler_rad
-        self._psi_ref = float(e[2]) if math.isfinite(e[2]) else 0.0
-        self._z_hold = float(state.pos_ned_m[2]) if math.isfinite(state.pos_ned_m[2]) else 0.0
-        vd = float(state.vel_ned_m_s[2]) if state.velocity_valid else 0.0
-        self.climb.reset(self._z_hold, vd if math.isfinite(vd) else 0.0)
-        self._att_only = False
-        self._need_reset = False
-        self._u = [0.0, 0.0, 0.0, 0.0]
+        super().reset(state)
         self._vff_last = [math.nan] * 3
         self._acc_ff = [0.0, 0.0, 0.0]
-
-    def _yaw_ref(self, yaw: float, rate: float, dt: float) -> None:
-        if math.isfinite(yaw):
-            self._psi_ref = yaw
-        elif math.isfinite(rate):
-            self._psi_ref = hc.wrap_pi(self._psi_ref + rate * dt)
 
     def _accel_ff(self, vel_ff, dt: float) -> list[float]:
         """NED acceleration (m/s^2) of the velocity feed-forward: filtered difference, NaN -> 0."""
@@ -183,67 +156,21 @@ class CascadedLaw(Law):
             self._vff_last[k] = v
         return self._acc_ff
 
-    def update(self, t_us, state, setpoint, attitude_sp, mode) -> ActuatorControls:
-        dt = hc.check_dt(t_us, self._last_us, self.dt_s)
-        self._last_us = t_us
-        if not mode.armed:
-            self._need_reset = True
-            return ActuatorControls(t_us, np.zeros(4), armed=False)
-        e, w, v, pos = hc.read_state(state)
-        if self._need_reset:  # armed again: also forget the learnt trim and yaw estimates
-            self.trim.reset()
-            self.lift.reset()  # armed on the ground: the next climb may need the ramp
-            self.yaw.set_estimate(0.0, 0.0)
-            self.reset(state)
-        alt_ok = state.altitude_valid and mode.altitude
-        att_only = not (mode.velocity and state.velocity_valid)
-        if att_only:
-            if not self._att_only:  # entering attitude-only: hold this altitude
-                self._z_hold = pos[2] if alt_ok else 0.0
-                self.climb.reset(pos[2] if alt_ok else 0.0, self.climb.vel_d)
-            self._yaw_ref(attitude_sp.yaw_rad, attitude_sp.yaw_rate_rad_s, dt)
-            phi_ref = attitude_sp.roll_rad + self.trim.trim[0]
-            theta_ref = attitude_sp.pitch_rad + self.trim.trim[1]
-            d_col = 0.0
-            if alt_ok:
-                vd = self.climb.update(pos[2], dt)
-                cr = attitude_sp.climb_rate_m_s
-                if math.isfinite(cr):
-                    self._z_hold = pos[2]
-                    vd_ref = -cr
-                else:
-                    vd_ref = self.outer.kp_z * (self._z_hold - pos[2])
-                d_col = (-self.kv_z * (vd - vd_ref) + self.col_ff * vd_ref
-                         + self.lift.update(pos[2], vd, vd_ref, dt))
-            elif math.isfinite(attitude_sp.thrust):
-                d_col = 2.0 * attitude_sp.thrust - 1.0  # 0.5 = hover trim
-        else:
-            self._yaw_ref(setpoint.yaw_rad, setpoint.yaw_rate_rad_s, dt)
-            use_xy = mode.position and state.position_valid
-            vref = self.outer.update(pos, setpoint.pos_ned_m, setpoint.vel_ned_m_s, dt,
-                                     use_xy, alt_ok)
-            if alt_ok:
-                self.climb.update(pos[2], dt)  # keep it warm for a GPS loss
-            du, dv, dw = hc.ned_to_body(e, (v[0] - vref[0], v[1] - vref[1], v[2] - vref[2]))
-            phi_ref, theta_ref = self.kv_xy * dv, -self.kv_xy * du
-            if self.acc_ff_gain > 0.0:  # lean into the commanded acceleration (v' = g phi, u' = -g theta)
-                ax, ay, _ = hc.ned_to_body(e, self._accel_ff(setpoint.vel_ned_m_s, dt))
-                phi_ref += self.acc_ff_gain * ay / 9.81
-                theta_ref -= self.acc_ff_gain * ax / 9.81
-            d_col = -self.kv_z * dw + self.col_ff * vref[2]
-            if alt_ok:
-                d_col += self.lift.update(pos[2], v[2], vref[2], dt)
-            self.climb.vel_d = v[2]
-            self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
-        self._att_only = att_only
-        tm = self.tilt_max
-        phi_ref = min(max(phi_ref, -tm), tm)
-        theta_ref = min(max(theta_ref, -tm), tm)
-        d_lat, d_lon = hc.cyclic(self._F, self._G, e, w, phi_ref, theta_ref)
-        d_ped = self.yaw.command(hc.wrap_pi(e[2] - self._psi_ref), w[2])
-        lo, hi = self._lo, self._hi
-        out = [min(max(d_lat, lo[0]), hi[0]), min(max(d_lon, lo[1]), hi[1]),
-               min(max(d_col, lo[2]), hi[2]), min(max(d_ped, lo[3]), hi[3])]
-        self.yaw.observe(w[2], out[3])
-        self._u = out
-        return ActuatorControls(t_us, np.array(out), armed=True)
+    def _closed_loop(self, e, w, v, pos, state, setpoint, mode, alt_ok: bool, dt: float) -> list[float]:
+        self._heading(setpoint.yaw_rad, setpoint.yaw_rate_rad_s, dt)
+        use_xy = mode.position and state.position_valid
+        vref = self.outer.update(pos, setpoint.pos_ned_m, setpoint.vel_ned_m_s, dt, use_xy, alt_ok)
+        if alt_ok:
+            self.climb.update(pos[2], dt)  # keep it warm for a GPS loss
+        du, dv, dw = hc.ned_to_body(e, (v[0] - vref[0], v[1] - vref[1], v[2] - vref[2]))
+        phi_ref, theta_ref = self.kv_xy * dv, -self.kv_xy * du
+        if self.acc_ff_gain > 0.0:  # lean into the commanded acceleration (v' = g phi, u' = -g theta)
+            ax, ay, _ = hc.ned_to_body(e, self._accel_ff(setpoint.vel_ned_m_s, dt))
+            phi_ref += self.acc_ff_gain * ay / 9.81
+            theta_ref -= self.acc_ff_gain * ax / 9.81
+        d_col = -self.kv_z * dw + self.col_ff * vref[2]
+        if alt_ok:
+            d_col += self.lift.update(pos[2], v[2], vref[2], dt)
+        self.climb.vel_d = v[2]
+        self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
+        return self._attitude_controls(e, w, phi_ref, theta_ref, d_col)

@@ -13,8 +13,10 @@ heading closes through ``r_ref = HLQG_YAW_KP wrap(psi_ref - psi)`` plus the
 yaw-rate feed-forward.
 
 Attitude-only fall-back (velocity not valid, e.g. GPS lost): the seed's
-fall-back is the cascaded law's attitude loop, and so is this one (its own
-``HLQG_FB_*`` parameters, defaults equal to the cascaded law's): coupled
+fall-back is the cascaded law's attitude loop, and so is this one, flown by
+the same code (:class:`~mavpilot.laws.heli_law.HeliLaw`) with its own
+``HLQG_FB_*`` parameters (defaults equal to the cascaded law's; no climb
+feed-forward, no tilt limit): coupled
 roll/pitch LQR with tracking on the residualised attitude model, the placed
 yaw law with gyro-state and disturbance observer (:class:`heli_common.YawLoop`),
 collective from the filtered baro climb rate with an altitude hold, and
@@ -41,9 +43,8 @@ import math
 import numpy as np
 
 from mavpilot.laws import heli_common as hc
-from mavpilot.laws.base import Law
-from mavpilot.laws.heli_liftoff import LiftOffRamp, lift_rows
-from mavpilot.topics import ActuatorControls
+from mavpilot.laws.heli_law import HeliLaw
+from mavpilot.laws.heli_liftoff import lift_rows
 
 _ROWS = [
     ("HLQG_RATE_HZ", "rate_hz", 10.0, 400.0, "Hz", "LQR/observer rate (discretisation)"),
@@ -123,24 +124,16 @@ class _Runtime:
         return (self.z if z is None else z) + self.L @ xm
 
 
-class LqgLaw(Law):
-    """MIMO LQG helicopter law; gains recomputed live on ``HLQG_*`` changes."""
+class LqgLaw(HeliLaw):
+    """MIMO LQG helicopter law; gains recomputed live on ``HLQG_*`` changes.
+
+    ``yaw`` is the fall-back's yaw loop (the LQR closes r in full flight).
+    """
 
     name = "lqg"
 
     def __init__(self, vehicle, params) -> None:
         super().__init__(vehicle, params)
-        self.outer = hc.OuterLoop()
-        self.climb = hc.ClimbRateFromAlt(0.3)
-        self._A, self._B, self._si, self._ii = hc.model(vehicle)
-        self.fb_yaw = hc.YawLoop()
-        self.trim = hc.TrimLearner()
-        self.lift = LiftOffRamp()
-        self._psi_ref = 0.0
-        self._z_hold = 0.0
-        self._att_only = False
-        self._last_us: int | None = None
-        self._need_reset = True
         self._est_in: tuple | None = None  # (observer z, measured x) of the last tick
         self.redesign()
         params.subscribe(self._on_param, "HLQG_")
@@ -178,11 +171,10 @@ class LqgLaw(Law):
         A, B, si, ii = self._A, self._B, self._si, self._ii
         self.fb_attitude = hc.design_attitude(A, B, si, ii, p["HLQG_FB_Q_ATT"], p["HLQG_FB_Q_RATE"],
                                               p["HLQG_FB_R_CYC"], self.dt_s)
-        self._fbF, self._fbG = self.fb_attitude.F.tolist(), self.fb_attitude.G.tolist()
-        self.fb_yaw.configure(A, B, si, ii, (p["HLQG_FB_YAW_KP"], p["HLQG_FB_YAW_KR"],
-                                             p["HLQG_FB_YAW_KFB"]),
-                              p["HLQG_FB_YAW_OBS"], p["HLQG_FB_YAW_DOB"], self.dt_s)
-        self.fb_kv_z = p["HLQG_FB_KV_Z"]
+        self.att_F, self.att_G = self.fb_attitude.F.tolist(), self.fb_attitude.G.tolist()
+        self.yaw.configure(A, B, si, ii, (p["HLQG_FB_YAW_KP"], p["HLQG_FB_YAW_KR"], p["HLQG_FB_YAW_KFB"]),
+                           p["HLQG_FB_YAW_OBS"], p["HLQG_FB_YAW_DOB"], self.dt_s)
+        self.att_kv_z = p["HLQG_FB_KV_Z"]  # no climb feed-forward, no tilt limit in the fall-back
         self.trim.tau_s, self.trim.v_max_m_s = p["HLQG_TRIM_TAU"], p["HLQG_TRIM_VMAX"]
         self.lift.configure(p, "HLQG")
         if old is not None:  # keep the flapping estimate across a redesign
@@ -193,97 +185,34 @@ class LqgLaw(Law):
         o.i_max, o.v_xy_max, o.v_z_max = p["HLQG_I_MAX"], p["HLQG_VEL_MAX"], p["HLQG_VZ_MAX"]
         self.yaw_kp, self.r_max = p["HLQG_YAW_KP"], p["HLQG_R_MAX"]
         self.climb.tau_s = p["HLQG_CLIMB_TAU"]
-        lo, hi = hc.safety_limits(p)
-        self._lo, self._hi = np.array(lo), np.array(hi)
+        self._lo, self._hi = hc.safety_limits(p)
+        self._lo_arr, self._hi_arr = np.array(self._lo), np.array(self._hi)
 
     def reset(self, state) -> None:
-        self.outer.reset()
-        e = state.euler_rad
-        self._psi_ref = float(e[2]) if math.isfinite(e[2]) else 0.0
-        self._z_hold = float(state.pos_ned_m[2]) if math.isfinite(state.pos_ned_m[2]) else 0.0
-        vd = float(state.vel_ned_m_s[2]) if state.velocity_valid else 0.0
-        self.climb.reset(self._z_hold, vd if math.isfinite(vd) else 0.0)
+        super().reset(state)
         self.main.z[:] = 0.0
-        self._att_only = False
-        self._need_reset = False
 
     def _r_ref(self, psi: float, yaw: float, rate: float, dt: float) -> float:
-        ff = 0.0
-        if math.isfinite(yaw):
-            self._psi_ref = yaw
-        elif math.isfinite(rate):
-            self._psi_ref = hc.wrap_pi(self._psi_ref + rate * dt)
-            ff = rate
-        r = ff + self.yaw_kp * hc.wrap_pi(self._psi_ref - psi)
+        r = self._heading(yaw, rate, dt) + self.yaw_kp * hc.wrap_pi(self._psi_ref - psi)
         return min(max(r, -self.r_max), self.r_max)
 
-    def update(self, t_us, state, setpoint, attitude_sp, mode) -> ActuatorControls:
-        dt = hc.check_dt(t_us, self._last_us, self.dt_s)
-        self._last_us = t_us
-        if not mode.armed:
-            self._need_reset = True
-            return ActuatorControls(t_us, np.zeros(4), armed=False)
-        e, w, v, pos = hc.read_state(state)
-        if self._need_reset:  # armed again: also forget the learnt trim and yaw estimates
-            self.trim.reset()
-            self.lift.reset()  # armed on the ground: the next climb may need the ramp
-            self.fb_yaw.set_estimate(0.0, 0.0)
-            self.reset(state)
-        alt_ok = state.altitude_valid and mode.altitude
-        att_only = not (mode.velocity and state.velocity_valid)
-        if att_only:
-            u = self._fallback(att_only != self._att_only, e, w, pos, attitude_sp, alt_ok, dt)
-        else:
-            rt = self.main
-            use_xy = mode.position and state.position_valid
-            vref = self.outer.update(pos, setpoint.pos_ned_m, setpoint.vel_ned_m_s, dt,
-                                     use_xy, alt_ok)
-            if alt_ok:
-                self.climb.update(pos[2], dt)
-                self.lift.update(pos[2], v[2], vref[2], dt)  # bookkeeping only: see the docstring
-            self.climb.vel_d = v[2]
-            self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
-            ub, vb, wb = hc.ned_to_body(e, v)
-            urf, vrf, wrf = hc.ned_to_body(e, vref)
-            xm = np.array((ub, vb, w[0], w[1], e[0], e[1], wb, w[2]))
-            ref = np.array((urf, vrf, wrf,
-                            self._r_ref(e[2], setpoint.yaw_rad, setpoint.yaw_rate_rad_s, dt)))
-            if self._att_only:  # back from the fall-back: restart the observer from its r_fb
-                rt.set_estimate(xm, np.array((0.0, 0.0, self.fb_yaw.estimate(w[2])[0])))
-            self._est_in = (rt.z, xm)  # z is replaced below, not updated in place
-            u = rt.Km @ xm + rt.Fz @ rt.z + rt.G @ ref
-            np.clip(u, self._lo, self._hi, out=u)
-            rt.z = rt.Az @ rt.z + rt.Bzm @ xm + rt.Bzu @ u
-        self._att_only = att_only
-        self.fb_yaw.observe(w[2], float(u[3]))  # warm in both modes: a bumpless hand-over
-        return ActuatorControls(t_us, u, armed=True)
-
-    def _fallback(self, entering: bool, e, w, pos, attitude_sp, alt_ok: bool, dt: float) -> np.ndarray:
-        """Attitude-only flight: the cascaded law's attitude, yaw and climb-rate loops."""
-        if entering:
-            self._z_hold = pos[2] if alt_ok else 0.0
-            self.climb.reset(pos[2] if alt_ok else 0.0, self.climb.vel_d)
-        yaw, rate = attitude_sp.yaw_rad, attitude_sp.yaw_rate_rad_s
-        if math.isfinite(yaw):
-            self._psi_ref = yaw
-        elif math.isfinite(rate):
-            self._psi_ref = hc.wrap_pi(self._psi_ref + rate * dt)
-        d_col = 0.0
+    def _closed_loop(self, e, w, v, pos, state, setpoint, mode, alt_ok: bool, dt: float) -> np.ndarray:
+        rt = self.main
+        use_xy = mode.position and state.position_valid
+        vref = self.outer.update(pos, setpoint.pos_ned_m, setpoint.vel_ned_m_s, dt, use_xy, alt_ok)
         if alt_ok:
-            vd = self.climb.update(pos[2], dt)
-            cr = attitude_sp.climb_rate_m_s
-            if math.isfinite(cr):
-                self._z_hold, vd_ref = pos[2], -cr
-            else:
-                vd_ref = min(max(self.outer.kp_z * (self._z_hold - pos[2]), -self.outer.v_z_max),
-                             self.outer.v_z_max)
-            d_col = -self.fb_kv_z * (vd - vd_ref) + self.lift.update(pos[2], vd, vd_ref, dt)
-        elif math.isfinite(attitude_sp.thrust):
-            d_col = 2.0 * attitude_sp.thrust - 1.0  # 0.5 = hover trim
-        phi_ref = attitude_sp.roll_rad + self.trim.trim[0]
-        theta_ref = attitude_sp.pitch_rad + self.trim.trim[1]
-        d_lat, d_lon = hc.cyclic(self._fbF, self._fbG, e, w, phi_ref, theta_ref)
-        d_ped = self.fb_yaw.command(hc.wrap_pi(e[2] - self._psi_ref), w[2])
-        u = np.array((d_lat, d_lon, d_col, d_ped))
-        np.clip(u, self._lo, self._hi, out=u)
+            self.climb.update(pos[2], dt)
+            self.lift.update(pos[2], v[2], vref[2], dt)  # bookkeeping only: see the docstring
+        self.climb.vel_d = v[2]
+        self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
+        ub, vb, wb = hc.ned_to_body(e, v)
+        urf, vrf, wrf = hc.ned_to_body(e, vref)
+        xm = np.array((ub, vb, w[0], w[1], e[0], e[1], wb, w[2]))
+        ref = np.array((urf, vrf, wrf, self._r_ref(e[2], setpoint.yaw_rad, setpoint.yaw_rate_rad_s, dt)))
+        if self._att_only:  # back from the fall-back: restart the observer from its r_fb
+            rt.set_estimate(xm, np.array((0.0, 0.0, self.yaw.estimate(w[2])[0])))
+        self._est_in = (rt.z, xm)  # z is replaced below, not updated in place
+        u = rt.Km @ xm + rt.Fz @ rt.z + rt.G @ ref
+        np.clip(u, self._lo_arr, self._hi_arr, out=u)
+        rt.z = rt.Az @ rt.z + rt.Bzm @ xm + rt.Bzu @ u
         return u
