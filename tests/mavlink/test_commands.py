@@ -1,8 +1,8 @@
 """CommandService: COMMAND_LONG/INT -> handler -> COMMAND_ACK, duplicates, refusals."""
 
 import math
-import threading
-import time
+import sys
+from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
@@ -12,28 +12,11 @@ from mavpilot.mavlink import commands as C
 from mavpilot.mavlink.router import Router, Source
 from mavpilot.mavlink.streams import StreamService
 
-GCS = Source(0, ("127.0.0.1", 14550), 255, 190)
+sys.path.insert(0, str(Path(__file__).parent))
+from mavlink_doubles import GCS, Pump, Rec, wire  # noqa: E402
+
 OTHER = Source(1, ("127.0.0.1", 14540), 245, 1)
 NAN = math.nan
-
-
-class Rec:
-    """Recording sender: keeps (msg, to) pairs."""
-
-    def __init__(self):
-        self.out = []
-
-    def __call__(self, msg, to):
-        self.out.append((msg, to))
-
-    def of(self, mtype):
-        return [(m, to) for m, to in self.out if m.get_type() == mtype]
-
-
-def wire(msg, sysid=255, compid=190):
-    """Pack as a ground station would and parse back (what the router delivers)."""
-    buf = msg.pack(mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid))
-    return mavlink2.MAVLink(None).parse_buffer(buf)[0]
 
 
 def long(cmd, *p, target=(1, 1), confirmation=0):
@@ -266,29 +249,6 @@ def test_register_rejects_double_registration(svc):
 
 
 # -- over a real UDP socket with a pymavlink client ------------------------------
-
-class Pump:
-    """Polls a Router in a thread, advancing a fake simulation clock 20 ms a poll."""
-
-    def __init__(self, router):
-        self.router, self.t_us, self._stop = router, 0, threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self):
-        while not self._stop.is_set():
-            self.router.poll(self.t_us)
-            self.t_us += 20_000
-            time.sleep(0.001)
-
-    def __enter__(self):
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join(5)
-        self.router.close()
-
 
 def test_pymavlink_client_over_udp_gets_ack_and_message_interval():
     from mavpilot.mavlink.links import open_link

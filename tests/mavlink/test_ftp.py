@@ -1,17 +1,19 @@
 """MAVLink FTP refusal: NAK FileNotFound with the spec's header, and pymavlink's MAVFTP gives up at once."""
 
 import struct
-import threading
-import time
+import sys
+from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavpilot.mavlink import ftp
-from mavpilot.mavlink.router import Router, Source
+from mavpilot.mavlink.router import Router
 
-GCS = Source(0, ("127.0.0.1", 14550), 255, 190)
+sys.path.insert(0, str(Path(__file__).parent))
+from mavlink_doubles import GCS, Pump, Rec  # noqa: E402
+
 HDR = struct.Struct("<HBBBBBBI")
 
 
@@ -65,14 +67,6 @@ def test_silent_cases(payload):
     assert ftp.reply_payload(payload) is None
 
 
-class Rec:
-    def __init__(self):
-        self.out = []
-
-    def __call__(self, msg, to):
-        self.out.append((msg, to))
-
-
 def ftp_msg(payload, target=(1, 1)):
     m = mavlink2.MAVLink_file_transfer_protocol_message(0, target[0], target[1], payload)
     buf = m.pack(mavlink2.MAVLink(None, srcSystem=255, srcComponent=190))
@@ -88,27 +82,6 @@ def test_service_addresses_the_requester_and_checks_target():
     (m, to), = rec.out
     assert to is GCS and (m.target_system, m.target_component) == (255, 190)
     assert parse(m.payload)["seq"] == 8
-
-
-class Pump:
-    def __init__(self, router):
-        self.router, self.t_us, self._stop = router, 0, threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self):
-        while not self._stop.is_set():
-            self.router.poll(self.t_us)
-            self.t_us += 20_000
-            time.sleep(0.001)
-
-    def __enter__(self):
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join(5)
-        self.router.close()
 
 
 def test_pymavlink_mavftp_gets_file_not_found_over_udp():

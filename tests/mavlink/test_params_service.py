@@ -1,8 +1,8 @@
 """ParamService: paced lists, reads by name/index, PARAM_SET bounds and echoes."""
 
 import math
-import threading
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,24 +13,10 @@ from mavpilot.mavlink.params_service import REAL32, ParamService, decode_param_i
 from mavpilot.mavlink.router import Router, Source
 from mavpilot.params import ParamDef, ParamStore
 
-GCS = Source(0, ("127.0.0.1", 14550), 255, 190)
+sys.path.insert(0, str(Path(__file__).parent))
+from mavlink_doubles import GCS, Pump, Rec, wire  # noqa: E402
+
 SDK = Source(1, ("127.0.0.1", 14540), 245, 190)
-
-
-class Rec:
-    def __init__(self):
-        self.out = []
-
-    def __call__(self, msg, to):
-        self.out.append((msg, to))
-
-    def of(self, mtype):
-        return [(m, to) for m, to in self.out if m.get_type() == mtype]
-
-
-def wire(msg, sysid=255, compid=190):
-    buf = msg.pack(mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid))
-    return mavlink2.MAVLink(None).parse_buffer(buf)[0]
 
 
 def make_store(n=3):
@@ -183,32 +169,6 @@ def test_decode_param_id(raw, name):
 
 
 # -- over a real UDP socket with pymavlink's own parameter client ------------------
-
-class Pump:
-    """Polls a Router and ticks services in a thread on a fake 20 ms sim clock."""
-
-    def __init__(self, router, *ticks):
-        self.router, self.ticks, self.t_us = router, ticks, 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self):
-        while not self._stop.is_set():
-            self.router.poll(self.t_us)
-            for fn in self.ticks:
-                fn(self.t_us)
-            self.t_us += 20_000
-            time.sleep(0.001)
-
-    def __enter__(self):
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join(5)
-        self.router.close()
-
 
 def test_mavutil_fetches_all_and_sets_over_udp():
     from mavpilot.mavlink.links import open_link

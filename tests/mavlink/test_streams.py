@@ -1,6 +1,8 @@
 """Per-link stream tables: defaults, SET/GET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM, one-shots."""
 
+import sys
 from collections import Counter
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -9,17 +11,12 @@ from mavpilot.mavlink import commands as C
 from mavpilot.mavlink.router import Source
 from mavpilot.mavlink.streams import DEFAULT_RATES_HZ, MSG_ID, StreamService
 
+sys.path.insert(0, str(Path(__file__).parent))
+from mavlink_doubles import Rec  # noqa: E402
+
 GCS_A = Source(0, ("127.0.0.1", 14550), 255, 190)
 GCS_B = Source(1, ("127.0.0.1", 14540), 245, 190)
 NAN = float("nan")
-
-
-class Rec:
-    def __init__(self):
-        self.out = []
-
-    def __call__(self, msg, to):
-        self.out.append((msg, to))
 
 
 def count_over(streams, link_id, seconds, tick_hz=50):
