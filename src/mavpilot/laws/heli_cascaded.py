@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import math
 
-
 from mavpilot.laws import heli_common as hc
 from mavpilot.laws.heli_law import HeliLaw
 from mavpilot.laws.heli_liftoff import lift_rows
@@ -126,12 +125,11 @@ class CascadedLaw(HeliLaw):
         o.kp_xy, o.kp_z, o.ki_xy, o.ki_z = (p["HCAS_KP_XY"], p["HCAS_KP_Z"], p["HCAS_KI_XY"],
                                             p["HCAS_KI_Z"])
         o.i_max, o.v_xy_max, o.v_z_max = p["HCAS_I_MAX"], p["HCAS_VEL_MAX"], p["HCAS_VZ_MAX"]
-        self.kv_xy, self.kv_z = p["HCAS_KV_XY"], p["HCAS_KV_Z"]
-        self.att_kv_z, self.att_tilt_max_rad = self.kv_z, p["HCAS_TILT_MAX"]
+        self.kv_xy, self.kv_z, self.tilt_max_rad = p["HCAS_KV_XY"], p["HCAS_KV_Z"], p["HCAS_TILT_MAX"]
         # Steady climb at w needs d_col = -Zw/Zcol * w: with the seed's P-only velocity loop
         # alone a commanded climb rate is reached only to ~30 %.
         iw, icol = self._si["w"], self._ii["d_col"]
-        self.col_ff = self.att_col_ff = p["HCAS_COL_FF"] * -self._A[iw, iw] / self._B[iw, icol]
+        self.col_ff = p["HCAS_COL_FF"] * -self._A[iw, iw] / self._B[iw, icol]
         self.climb.tau_s = p["HCAS_CLIMB_TAU"]
         self.trim.tau_s, self.trim.v_max_m_s = p["HCAS_TRIM_TAU"], p["HCAS_TRIM_VMAX"]
         self.acc_ff_gain, self.acc_ff_tau = p["HCAS_ACC_FF"], p["HCAS_ACC_FF_TAU"]

@@ -6,19 +6,21 @@ cascaded law's attitude loop. :class:`HeliLaw` holds it once:
 
 - roll/pitch references from the AttitudeSetpoint (level by default) plus
   the hover trim attitude learnt while GPS held the vehicle
-  (:class:`~.heli_common.TrimLearner`), limited to ``att_tilt_max_rad``;
+  (:class:`~.heli_common.TrimLearner`), limited to ``tilt_max_rad``;
 - the coupled roll/pitch LQR with tracking (``att_F``, ``att_G``) and the
   placed yaw law on the heading reference (:class:`~.heli_common.YawLoop`);
 - collective from the estimator's (baro) altitude: the altitude where
   attitude-only flight began is held through the outer loop's ``kp_z``
   (within its ``v_z_max``), or the setpoint's climb rate is followed, with
   the climb rate from the filtered altitude difference
-  (:class:`~.heli_common.ClimbRateFromAlt`), ``att_kv_z`` per climb-rate
-  error, ``att_col_ff`` feed-forward and the take-off ramp
+  (:class:`~.heli_common.ClimbRateFromAlt`), ``kv_z`` per climb-rate
+  error, ``col_ff`` feed-forward and the take-off ramp
   (:class:`~.heli_liftoff.LiftOffRamp`); without a valid altitude the
   setpoint's thrust (0.5 = hover trim) is the collective.
 
-A subclass sets the ``att_*`` gains in its ``redesign`` and implements
+A subclass sets these gains (``att_F``, ``att_G``, ``kv_z``, ``col_ff``,
+``tilt_max_rad``; the cascaded law's closed loop uses the last three too) in
+its ``redesign`` and implements
 :meth:`HeliLaw._closed_loop` (velocity and position closed).
 """
 
@@ -50,12 +52,12 @@ class HeliLaw(Law):
         self._att_only = False
         self._last_us: int | None = None
         self._need_reset = True
-        # Attitude-only gains, set by the subclass's redesign().
+        # Attitude-only gains (module docstring), set by the subclass's redesign().
         self.att_F: list = [[0.0] * 4, [0.0] * 4]
         self.att_G: list = [[0.0] * 2, [0.0] * 2]
-        self.att_kv_z = 0.0
-        self.att_col_ff = 0.0
-        self.att_tilt_max_rad = math.inf
+        self.kv_z = 0.0
+        self.col_ff = 0.0
+        self.tilt_max_rad = math.inf
         self._lo, self._hi = [-1.0] * 4, [1.0] * 4
 
     def reset(self, state) -> None:
@@ -118,7 +120,7 @@ class HeliLaw(Law):
             else:
                 vz = self.outer.v_z_max
                 vd_ref = min(max(self.outer.kp_z * (self._z_hold - pos[2]), -vz), vz)
-            d_col = (-self.att_kv_z * (vd - vd_ref) + self.att_col_ff * vd_ref
+            d_col = (-self.kv_z * (vd - vd_ref) + self.col_ff * vd_ref
                      + self.lift.update(pos[2], vd, vd_ref, dt))
         elif math.isfinite(attitude_sp.thrust):
             d_col = 2.0 * attitude_sp.thrust - 1.0  # 0.5 = hover trim
@@ -128,7 +130,7 @@ class HeliLaw(Law):
 
     def _attitude_controls(self, e, w, phi_ref: float, theta_ref: float, d_col: float) -> list[float]:
         """Cyclic from the attitude LQR, pedal from the yaw law, each clipped to the safety range."""
-        tm = self.att_tilt_max_rad
+        tm = self.tilt_max_rad
         phi_ref = min(max(phi_ref, -tm), tm)
         theta_ref = min(max(theta_ref, -tm), tm)
         d_lat, d_lon = hc.cyclic(self.att_F, self.att_G, e, w, phi_ref, theta_ref)

@@ -28,8 +28,6 @@ def lift_rows(prefix: str) -> list:
     ]
 
 
-
-
 class LiftOffRamp:
     """Extra collective (normalised, >= 0) that breaks the skids' contact at take-off.
 

@@ -174,7 +174,7 @@ class LqgLaw(HeliLaw):
         self.att_F, self.att_G = self.fb_attitude.F.tolist(), self.fb_attitude.G.tolist()
         self.yaw.configure(A, B, si, ii, (p["HLQG_FB_YAW_KP"], p["HLQG_FB_YAW_KR"], p["HLQG_FB_YAW_KFB"]),
                            p["HLQG_FB_YAW_OBS"], p["HLQG_FB_YAW_DOB"], self.dt_s)
-        self.att_kv_z = p["HLQG_FB_KV_Z"]  # no climb feed-forward, no tilt limit in the fall-back
+        self.kv_z = p["HLQG_FB_KV_Z"]  # no climb feed-forward, no tilt limit in the fall-back
         self.trim.tau_s, self.trim.v_max_m_s = p["HLQG_TRIM_TAU"], p["HLQG_TRIM_VMAX"]
         self.lift.configure(p, "HLQG")
         if old is not None:  # keep the flapping estimate across a redesign
