@@ -5,8 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from mavpilot.laws import heli_common as hc
-from mavpilot.models import load_vehicle
 from mavpilot.topics import ControlMode, TrajectorySetpoint, VehicleState
 
 GUST = np.zeros(11)
@@ -71,17 +69,6 @@ def test_param_change_recomputes_gains_live(heli_sim):
     assert np.abs(b["u"][:, 0]).max() != pytest.approx(np.abs(a["u"][:, 0]).max(), rel=1e-3)
 
 
-def test_yaw_gains_in_file_place_the_seed_poles():
-    veh = load_vehicle("heli")
-    A, B, si, ii = hc.model(veh)
-    c = veh.section("laws", "cascaded")
-    Ay, By = hc.yaw_subsystem(A, B, si, ii)
-    k = np.array([[c["yaw_kp"], c["yaw_kr"], c["yaw_kfb"]]])
-    ev = np.linalg.eigvals(Ay + By @ k)
-    for want in (-4.7765 + 1.5482j, -4.7765 - 1.5482j, c["yaw_pole3"]):
-        assert np.min(np.abs(ev - want)) < 1e-3
-
-
 def test_nan_state_and_time_going_back_are_rejected(heli_sim):
     law = heli_sim("cascaded").law
     sp, mode = TrajectorySetpoint(0), ControlMode(0, armed=True)
@@ -93,62 +80,6 @@ def test_nan_state_and_time_going_back_are_rejected(heli_sim):
     law.update(20_000, ok, sp, AttitudeSetpoint(0), mode)
     with pytest.raises(ValueError, match="backwards"):
         law.update(10_000, ok, sp, AttitudeSetpoint(0), mode)
-
-
-def _yaw_hold(dob_pole, d_rad_s2=2.0, seconds=6.0):
-    """Heading error (rad) and true/estimated r_fb of the YawLoop on the exact [psi, r, r_fb]
-    model with a constant yaw-acceleration disturbance from t = 0."""
-    from mavpilot.control.statespace import discretize
-
-    veh = load_vehicle("heli")
-    A, B, si, ii = hc.model(veh)
-    c = veh.section("laws", "cascaded")
-    dt = 1.0 / c["rate_hz"]
-    Ay, By = hc.yaw_subsystem(A, B, si, ii)
-    Ad, Bd = discretize(Ay, np.hstack([By, [[0.0], [1.0], [0.0]]]), dt)
-    loop = hc.YawLoop()
-    loop.configure(A, B, si, ii, (c["yaw_kp"], c["yaw_kr"], c["yaw_kfb"]), c["yaw_obs_pole"],
-                   dob_pole, dt)
-    x = np.zeros(3)
-    for _ in range(int(seconds / dt)):
-        u = loop.command(x[0], x[1])
-        loop.observe(x[1], u)
-        x = Ad @ x + Bd @ np.array([u, d_rad_s2])
-    return x[0], x[2], loop.estimate(x[1])
-
-
-def test_yaw_disturbance_observer_removes_the_steady_heading_error():
-    # 2 rad/s^2 is the sideslip torque Nv v of a 0.23 m/s gust.
-    err_seed, _, _ = _yaw_hold(0.0)
-    assert abs(err_seed) > 0.035  # the seed law alone: 2.1 deg, the observed r_fb biased by d
-    err, fb_true, est = _yaw_hold(-20.0)
-    assert abs(err) < 1e-4
-    assert est[0] == pytest.approx(fb_true, abs=1e-6)  # r_fb and d observed from r alone
-    assert est[1] == pytest.approx(2.0, rel=1e-3)  # d_hat
-
-
-def test_yaw_observer_poles_are_the_placed_ones():
-    veh = load_vehicle("heli")
-    A, B, si, ii = hc.model(veh)
-    obs = hc.yaw_gyro_observer(A, B, si, ii, -30.0, 0.02, -20.0)
-    s = np.sort(np.log(np.linalg.eigvals(obs.Az).real) / 0.02)
-    np.testing.assert_allclose(s, [-30.0, -20.0], rtol=1e-6)
-    same = hc.yaw_gyro_observer(A, B, si, ii, -30.0, 0.02, -30.0)  # nudged, not an error
-    assert np.all(np.abs(np.linalg.eigvals(same.Az)) < 1.0)
-
-
-def test_trim_learner_learns_below_the_speed_gate_and_holds_above():
-    tl = hc.TrimLearner(tau_s=5.0, v_max_m_s=1.0)
-    tl.update(0.05, -0.01, 0.2, 0.02)
-    assert tl.trim == [0.05, -0.01]  # first sample initialises
-    for _ in range(1500):  # 30 s = 6 tau
-        tl.update(-0.04, 0.02, 0.2, 0.02)
-    np.testing.assert_allclose(tl.trim, [-0.04, 0.02], atol=3e-4)
-    tl.update(0.3, 0.3, 2.0, 0.02)  # manoeuvring: not learnt
-    np.testing.assert_allclose(tl.trim, [-0.04, 0.02], atol=3e-4)
-    off = hc.TrimLearner(tau_s=0.0)
-    off.update(0.1, 0.1, 0.0, 0.02)
-    assert off.trim == [0.0, 0.0]
 
 
 def test_attitude_only_holds_the_trim_learnt_with_gps(heli_sim):

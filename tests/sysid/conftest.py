@@ -29,10 +29,10 @@ class HeliSim:
 
     def __init__(self, vehicle="heli", rate_hz=50.0):
         from mavpilot.control import statespace as ss
-        from mavpilot.laws import heli_common as hc
+        from mavpilot.laws import heli_design as hd
 
         self.vehicle = load_vehicle(vehicle)
-        self.A, self.B, self.si, self.ii = hc.model(self.vehicle)
+        self.A, self.B, self.si, self.ii = hd.model(self.vehicle)
         self.dt = 1.0 / rate_hz
         self.rate_hz = rate_hz
         self.Ad, self.Bd = ss.discretize(self.A, self.B, self.dt)

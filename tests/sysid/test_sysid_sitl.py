@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mavpilot.laws import heli_common as hc
+from mavpilot.laws import heli_design as hd
 from mavpilot.models import load_vehicle
 from mavpilot.sysid import heli as sh
 from mavpilot.sysid import compare, pipeline, vehicle_out
@@ -50,8 +50,8 @@ def test_sysid_flight_announces_each_channel(heli_identified):
 
 def test_heli_reduced_attitude_and_yaw_models_within_10_percent(heli_identified):
     _, base, new, _ = heli_identified
-    A0, B0, si, ii = hc.model(base)
-    A1, B1, _, _ = hc.model(new)
+    A0, B0, si, ii = hd.model(base)
+    A1, B1, _, _ = hd.model(new)
     Ar0, Br0 = sh.reduced_attitude(A0, B0, si, ii)
     Ar1, Br1 = sh.reduced_attitude(A1, B1, si, ii)
     for idx, (got, ref) in {"Ar[p,p]": (Ar1[2, 2], Ar0[2, 2]), "Br[p,lat]": (Br1[2, 0], Br0[2, 0]),

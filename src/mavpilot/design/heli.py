@@ -18,7 +18,7 @@ import control
 import numpy as np
 
 from mavpilot.control import statespace as ss
-from mavpilot.laws import heli_common as hc
+from mavpilot.laws import heli_design as hd
 from mavpilot.laws.heli_cascaded import CascadedLaw
 from mavpilot.laws.heli_lqg import LqgLaw
 from mavpilot.models import load_vehicle
@@ -27,7 +27,7 @@ from mavpilot.params import ParamStore
 
 def _plant(vehicle, dt):
     """Discrete plant X = [11 states, psi, n, e, d] (hover, yaw 0) and state index."""
-    A, B, si, _ = hc.model(vehicle)
+    A, B, si, _ = hd.model(vehicle)
     Aa = np.zeros((15, 15))
     Aa[:11, :11] = A
     Aa[11, si["r"]] = 1.0
@@ -123,16 +123,16 @@ def _margins(law, closed_ctrl):
 
 def report(vehicle) -> dict:
     """Every number ``mavpilot design heli`` prints, as plain JSON-able data."""
-    A, B, si, _ = hc.model(vehicle)
+    A, B, si, _ = hd.model(vehicle)
     ps = ParamStore()
     ps.declare(CascadedLaw.param_defs(vehicle))
     ps.declare(LqgLaw.param_defs(vehicle))
     cas, lqg = CascadedLaw(vehicle, ps), LqgLaw(vehicle, ps)
     c = vehicle.section("laws", "cascaded")
     seed_pair = [-4.7765 + 1.5482j, -4.7765 - 1.5482j]
-    Ay, By = hc.yaw_subsystem(A, B, si, {"d_ped": 3})
+    Ay, By = hd.yaw_subsystem(A, B, si, {"d_ped": 3})
     seed_k = np.array([[-0.4, -0.1, 0.0]])
-    placed = hc.design_yaw(A, B, si, {"d_ped": 3}, seed_pair + [c["yaw_pole3"]])
+    placed = hd.design_yaw(A, B, si, {"d_ped": 3}, seed_pair + [c["yaw_pole3"]])
     cl_c, k_c = cascaded_analysis(cas)
     cl_l, k_l = lqg_analysis(lqg)
     cx = lambda z: [[float(v.real), float(v.imag)] for v in np.atleast_1d(z)]  # noqa: E731

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 
 from mavpilot.laws import heli_common as hc
+from mavpilot.laws import heli_design as hd
 from mavpilot.laws.heli_law import HeliLaw
 from mavpilot.laws.heli_liftoff import lift_rows
 
@@ -115,7 +116,7 @@ class CascadedLaw(HeliLaw):
         """Recompute every gain from the parameters (called on any HCAS_/HELI_S change)."""
         p = self.params
         self.dt_s = 1.0 / p["HCAS_RATE_HZ"]
-        self.attitude = hc.design_attitude(self._A, self._B, self._si, self._ii, p["HCAS_Q_ATT"],
+        self.attitude = hd.design_attitude(self._A, self._B, self._si, self._ii, p["HCAS_Q_ATT"],
                                            p["HCAS_Q_RATE"], p["HCAS_R_CYC"], self.dt_s)
         self.att_F, self.att_G = self.attitude.F.tolist(), self.attitude.G.tolist()
         self.yaw_gains = (p["HCAS_YAW_KP"], p["HCAS_YAW_KR"], p["HCAS_YAW_KFB"])

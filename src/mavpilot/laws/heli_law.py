@@ -31,6 +31,7 @@ import math
 import numpy as np
 
 from mavpilot.laws import heli_common as hc
+from mavpilot.laws import heli_design as hd
 from mavpilot.laws.base import Law
 from mavpilot.laws.heli_liftoff import LiftOffRamp
 from mavpilot.topics import ActuatorControls
@@ -41,7 +42,7 @@ class HeliLaw(Law):
 
     def __init__(self, vehicle, params) -> None:
         super().__init__(vehicle, params)
-        self._A, self._B, self._si, self._ii = hc.model(vehicle)
+        self._A, self._B, self._si, self._ii = hd.model(vehicle)
         self.outer = hc.OuterLoop()
         self.climb = hc.ClimbRateFromAlt(0.3)
         self.yaw = hc.YawLoop()  # the placed yaw law (the LQG law's in attitude-only flight)

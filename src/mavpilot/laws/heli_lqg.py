@@ -43,6 +43,7 @@ import math
 import numpy as np
 
 from mavpilot.laws import heli_common as hc
+from mavpilot.laws import heli_design as hd
 from mavpilot.laws.heli_law import HeliLaw
 from mavpilot.laws.heli_liftoff import lift_rows
 
@@ -87,16 +88,16 @@ _ROWS = [
 _MEAS = ("u", "v", "p", "q", "phi", "theta", "w", "r")
 
 
-def design_from_params(vehicle, params, drop=(), tracked=("u", "v", "w", "r")) -> hc.LqgDesign:
+def design_from_params(vehicle, params, drop=(), tracked=("u", "v", "w", "r")) -> hd.LqgDesign:
     """The LQG design the law uses for ``params`` (also called by ``mavpilot design heli``)."""
-    A, B, si, _ = hc.model(vehicle)
+    A, B, si, _ = hd.model(vehicle)
     p = params
     w = {"u": p["HLQG_Q_UV"], "v": p["HLQG_Q_UV"], "w": p["HLQG_Q_W"], "p": p["HLQG_Q_PQ"],
          "q": p["HLQG_Q_PQ"], "phi": p["HLQG_Q_ATT"], "theta": p["HLQG_Q_ATT"],
          "a_s": p["HLQG_Q_FLAP"], "b_s": p["HLQG_Q_FLAP"], "r": p["HLQG_Q_R"],
          "r_fb": p["HLQG_Q_RFB"]}
     s0 = p["HLQG_OBS_POLE"]
-    return hc.design_lqg(A, B, si, w, (p["HLQG_R_CYC"], p["HLQG_R_COL"], p["HLQG_R_PED"]),
+    return hd.design_lqg(A, B, si, w, (p["HLQG_R_CYC"], p["HLQG_R_COL"], p["HLQG_R_PED"]),
                          [s0, 1.1 * s0, 1.2 * s0], 1.0 / p["HLQG_RATE_HZ"],
                          tracked=tracked, drop=drop)
 
@@ -106,7 +107,7 @@ class _Runtime:
 
     __slots__ = ("design", "meas_names", "Km", "Fz", "G", "Az", "Bzm", "Bzu", "L", "z")
 
-    def __init__(self, d: hc.LqgDesign, names: list[str]) -> None:
+    def __init__(self, d: hd.LqgDesign, names: list[str]) -> None:
         o = d.observer
         self.design = d
         self.meas_names = [names[j] for j in o.measured]
@@ -167,9 +168,9 @@ class LqgLaw(HeliLaw):
         p = self.params
         self.dt_s = 1.0 / p["HLQG_RATE_HZ"]
         old = getattr(self, "main", None)
-        self.main = _Runtime(design_from_params(self.vehicle, p), list(hc.STATES))
+        self.main = _Runtime(design_from_params(self.vehicle, p), list(hd.STATES))
         A, B, si, ii = self._A, self._B, self._si, self._ii
-        self.fb_attitude = hc.design_attitude(A, B, si, ii, p["HLQG_FB_Q_ATT"], p["HLQG_FB_Q_RATE"],
+        self.fb_attitude = hd.design_attitude(A, B, si, ii, p["HLQG_FB_Q_ATT"], p["HLQG_FB_Q_RATE"],
                                               p["HLQG_FB_R_CYC"], self.dt_s)
         self.att_F, self.att_G = self.fb_attitude.F.tolist(), self.fb_attitude.G.tolist()
         self.yaw.configure(A, B, si, ii, (p["HLQG_FB_YAW_KP"], p["HLQG_FB_YAW_KR"], p["HLQG_FB_YAW_KFB"]),

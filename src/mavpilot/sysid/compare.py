@@ -41,11 +41,11 @@ def heli_yaw(A, B, si, ii) -> tuple[np.ndarray, float]:
 
 def heli_errors(identified, reference) -> dict:
     """Relative errors of the reduced roll/pitch entries and the yaw poles and DC gain."""
-    from mavpilot.laws import heli_common as hc
+    from mavpilot.laws import heli_design as hd
     from mavpilot.sysid import heli as sh
 
-    A0, B0, si, ii = hc.model(reference)
-    A1, B1, _, _ = hc.model(identified)
+    A0, B0, si, ii = hd.model(reference)
+    A1, B1, _, _ = hd.model(identified)
     Ar0, Br0 = sh.reduced_attitude(A0, B0, si, ii)
     Ar1, Br1 = sh.reduced_attitude(A1, B1, si, ii)
     pairs = {"Ar[p,p]": (Ar1[2, 2], Ar0[2, 2]), "Br[p,lat]": (Br1[2, 0], Br0[2, 0]),

@@ -194,7 +194,7 @@ def fit_full(datasets, rate_hz: float, A, B, si, ii, axes=("roll", "pitch", "yaw
     delay of the actuator's zero-order hold, ``exp(-s T/2)``; without it the
     fit bends the parameters to absorb the 7 deg of phase it costs at 2 Hz.
     """
-    from mavpilot.laws.heli_common import INPUTS
+    from mavpilot.laws.heli_design import INPUTS
 
     outs = ("p", "q", "r", "w")
     frf = fr.estimate_frf_mimo(datasets, rate_hz, window_s=window_s, method=method)

@@ -102,10 +102,10 @@ def prepared(data, vehicle, kinds=("sweep",), pre_s: float = 2.0, cutoff_hz: flo
 
 
 def fit_heli(sets, vehicle, f_lo_hz=0.2, f_hi_hz=2.0, axes=None):
-    from mavpilot.laws import heli_common as hc
+    from mavpilot.laws import heli_design as hd
     from mavpilot.sysid import heli as sh
 
-    A, B, si, ii = hc.model(vehicle)
+    A, B, si, ii = hd.model(vehicle)
     swept = {s.segment.channel_name for s in sets}
     if axes is None:
         axes = [ax for ax in ("roll", "pitch", "yaw", "heave") if sh.AXES[ax][0] in swept]
@@ -113,7 +113,7 @@ def fit_heli(sets, vehicle, f_lo_hz=0.2, f_hi_hz=2.0, axes=None):
         raise sg.NoExcitationError(f"no sweep on a helicopter channel (found {sorted(swept)})")
     rate = sets[0].rate_hz
     data = [(s.u, s.y) for s in sets]
-    if swept >= set(hc.INPUTS):
+    if swept >= set(hd.INPUTS):
         res = sh.fit_full(data, rate, A, B, si, ii, axes=tuple(axes), f_lo_hz=f_lo_hz, f_hi_hz=f_hi_hz)
         return res.A, res.B, res.as_dict()
     # not every input excited: one SISO fit per swept axis on its own segment
@@ -122,7 +122,7 @@ def fit_heli(sets, vehicle, f_lo_hz=0.2, f_hi_hz=2.0, axes=None):
         ax = sh.INPUT_AXIS.get(s.segment.channel_name)
         if ax not in axes:
             continue
-        k_in, k_out = hc.INPUTS.index(sh.AXES[ax][0]), HELI_OUT.index(sh.AXES[ax][1])
+        k_in, k_out = hd.INPUTS.index(sh.AXES[ax][0]), HELI_OUT.index(sh.AXES[ax][1])
         f = sh.fit_axis(ax, s.u[:, k_in], s.y[:, k_out], rate, A, B, si, ii, f_lo_hz, f_hi_hz)
         fits.append(f)
         report[ax] = f.as_dict()
@@ -261,9 +261,9 @@ def heli_sim(vehicle, d):
     run free, unlike the whole hover model with its unstable phugoid-like
     oscillation; the translational u, v are not in the segment and dropped.
     """
-    from mavpilot.laws import heli_common as hc
+    from mavpilot.laws import heli_design as hd
 
-    A, B, si, ii = hc.model(vehicle)
+    A, B, si, ii = hd.model(vehicle)
     dt = 1.0 / d.rate_hz
     out = np.zeros_like(d.y)
     blocks = ((("phi", "theta", "p", "q", "a_s", "b_s"), ("p", "q")), (("r", "r_fb"), ("r",)), (("w",), ("w",)))
