@@ -1,7 +1,7 @@
 """Elevon flying-wing plant: the P15035 identified models as one state-space plant.
 
 The vehicle file's 5 Hz transfer functions are realised and chained
-(outputs in degrees, m/s and m as identified):
+(:mod:`sitl.elevon_model`; outputs in degrees, m/s and m as identified):
 
 * theta = theta_q * (7) q_dA * dA, and airspeed increment = (19) v_theta * theta
 * phi = phi_p * (8) p_dD * dD
@@ -9,8 +9,9 @@ The vehicle file's 5 Hz transfer functions are realised and chained
 * altitude increment = (30) alt_throttle * throttle increment
 
 The discrete realisation (15 states) is converted to continuous time by
-the ZOH d2c ``logm([[Ad, Bd], [0, I]]) / T`` (python-control has no d2c),
-so it can be re-discretised exactly at any step size. Kinematics on top:
+the ZOH d2c ``logm([[Ad, Bd], [0, I]]) / T``
+(:func:`mavpilot.control.statespace.undiscretize`), so it can be
+re-discretised exactly at any step size. Kinematics on top:
 
 * course over the air ``chi' = g tan(phi) / V`` (coordinated turn); nose
   heading ``psi = chi - c phi`` with ``c = g T / (V_trim (z0 - 1))`` where
@@ -41,82 +42,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal as sig
-from scipy.linalg import expm, logm
+from scipy.linalg import expm
 
+from mavpilot.control.statespace import undiscretize
 from mavpilot.models.vehicle_file import VehicleConfig
 from sitl.common import check_dt
+from sitl.elevon_model import INPUTS, OUTPUTS, assemble_discrete
 from sitl.truth import TruthState, euler_to_quat
 
 G_M_S2 = 9.81
 D2R = math.pi / 180.0
-OUTPUTS = ("theta_deg", "dv_m_s", "phi_deg", "psi_id_deg", "dh_m")
-INPUTS = ("dA_deg", "dD_deg", "throttle_units")
-
-
-def _tf_ss(tf):
-    A, B, C, D = sig.tf2ss(tf.num, tf.den)
-    return [np.atleast_2d(m).astype(float) for m in (A, B, C, D)]
-
-
-def _series(first, second):
-    """Chain two SISO blocks (second driven by first); outputs [y1, y2]."""
-    A1, B1, C1, D1 = first
-    A2, B2, C2, D2 = second
-    n1, n2 = A1.shape[0], A2.shape[0]
-    A = np.block([[A1, np.zeros((n1, n2))], [B2 @ C1, A2]])
-    B = np.vstack([B1, B2 @ D1])
-    C = np.vstack([np.hstack([C1, np.zeros((1, n2))]), np.hstack([D2 @ C1, C2])])
-    D = np.vstack([D1, D2 @ D1])
-    return A, B, C, D
-
-
-def d2c_zoh(Ad: np.ndarray, Bd: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous (A, B) whose zero-order-hold discretisation at T is (Ad, Bd).
-
-    ``logm`` of the augmented matrix ``[[Ad, Bd], [0, I]]`` divided by T.
-    Raises ValueError when Ad has eigenvalues on the closed negative real
-    axis (no real continuous equivalent).
-    """
-    n, m = Bd.shape
-    aug = np.eye(n + m)
-    aug[:n, :n], aug[:n, n:] = Ad, Bd
-    L = logm(aug) / T
-    if np.max(np.abs(np.imag(L))) > 1e-8 * max(1.0, np.max(np.abs(L))):
-        raise ValueError("discrete model has no real ZOH continuous equivalent (pole on the negative real axis?)")
-    L = np.real(L)
-    return L[:n, :n], L[:n, n:]
-
-
-def assemble_discrete(vehicle: VehicleConfig):
-    """The 5 Hz discrete plant (Ad, Bd, C, D, T): inputs INPUTS, outputs OUTPUTS."""
-    names = ("q_dA", "theta_q", "v_theta", "p_dD", "phi_p", "r_dD", "psi_r", "alt_throttle")
-    tfs = {n: vehicle.tf(n) for n in names}
-    T = tfs["q_dA"].dt_s
-    for n, t in tfs.items():
-        if t.dt_s is None or abs(t.dt_s - T) > 1e-12:
-            raise ValueError(f"{vehicle.path}: [models.{n}] must be discrete at the same dt as q_dA ({T} s)")
-    ss = {n: _tf_ss(t) for n, t in tfs.items()}
-
-    def pick(sys, rows):
-        A, B, C, D = sys
-        return A, B, C[rows], D[rows]
-
-    theta = pick(_series(ss["q_dA"], ss["theta_q"]), [1])
-    lon = _series(theta, ss["v_theta"])                      # outputs theta, dv
-    phi = pick(_series(ss["p_dD"], ss["phi_p"]), [1])
-    psi = pick(_series(ss["r_dD"], ss["psi_r"]), [1])
-    blocks = [(lon, 0), (phi, 1), (psi, 1), (ss["alt_throttle"], 2)]
-    n = sum(b[0][0].shape[0] for b in blocks)
-    Ad, Bd = np.zeros((n, n)), np.zeros((n, 3))
-    C, D = np.zeros((5, n)), np.zeros((5, 3))
-    i, row = 0, 0
-    for (A, B, Cb, Db), inp in blocks:
-        k, r = A.shape[0], Cb.shape[0]
-        Ad[i:i + k, i:i + k], Bd[i:i + k, inp] = A, B[:, 0]
-        C[row:row + r, i:i + k], D[row:row + r, inp] = Cb, Db[:, 0]
-        i, row = i + k, row + r
-    return Ad, Bd, C, D, T
 
 
 class ElevonPlant:
@@ -164,7 +99,7 @@ class ElevonPlant:
         Ad5, Bd5, C, D, T = assemble_discrete(vehicle)
         if np.any(D != 0.0):
             raise ValueError(f"{vehicle.path}: assembled model has direct feedthrough; expected strictly proper chains")
-        self.Ac, self.Bc = d2c_zoh(Ad5, Bd5, T)
+        self.Ac, self.Bc = undiscretize(Ad5, Bd5, T)
         self.C = C
         self.T_id_s = T
         n = self.Ac.shape[0]

@@ -102,3 +102,19 @@ def test_modes_damping_and_frequency():
     assert m[0]["wn_rad_s"] == pytest.approx(5.0) and m[0]["zeta"] == pytest.approx(0.6)
     md = ss.modes(np.exp(np.array([-3 + 4j]) * 0.02), dt=0.02)
     assert md[0]["wn_rad_s"] == pytest.approx(5.0)
+
+
+def test_undiscretize_inverts_discretize():
+    # GIVEN the plant sampled with ZOH
+    Ad, Bd = ss.discretize(A, B, 0.05)
+    # WHEN converted back, THEN the continuous pair returns
+    Ac, Bc = ss.undiscretize(Ad, Bd, 0.05)
+    np.testing.assert_allclose(Ac, A, atol=1e-9)
+    np.testing.assert_allclose(Bc, B, atol=1e-9)
+
+
+def test_undiscretize_refuses_a_pole_on_the_negative_real_axis():
+    with pytest.raises(ss.DesignError, match="non-positive real axis"):
+        ss.undiscretize(np.array([[-0.5]]), np.array([[1.0]]), 0.2)
+    with pytest.raises(ss.DesignError, match="dt"):
+        ss.undiscretize(np.array([[0.5]]), np.array([[1.0]]), 0.0)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+import scipy.linalg
 
 
 class DesignError(ValueError):
@@ -132,6 +133,33 @@ def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
         raise DesignError(f"dt must be positive and finite, got {dt}")
     sysd = control.sample_system(control.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")
     return np.asarray(sysd.A), np.asarray(sysd.B)
+
+
+def undiscretize(Ad, Bd, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous ``(A, B)`` whose zero-order-hold discretisation at ``dt`` s is ``(Ad, Bd)``.
+
+    The inverse of :func:`discretize` (python-control has no d2c): the
+    matrix logarithm of ``[[Ad, Bd], [0, I]]`` divided by ``dt``. Raises
+    DesignError when ``Ad`` has an eigenvalue on the non-positive real axis,
+    which no real continuous system samples to.
+    """
+    Ad, Bd = _check_ab(Ad, Bd)
+    if not (dt > 0 and np.isfinite(dt)):
+        raise DesignError(f"dt must be positive and finite, got {dt}")
+    n, m = Bd.shape
+    eig = np.linalg.eigvals(Ad) if n else np.zeros(0)
+    bad = eig[(np.abs(eig.imag) < 1e-12) & (eig.real <= 1e-12)]
+    if bad.size:
+        raise DesignError(
+            f"pole(s) at z = {', '.join(f'{p.real:.4g}' for p in bad)} on the non-positive real axis "
+            "have no continuous zero-order-hold equivalent")
+    aug = np.eye(n + m)
+    aug[:n, :n], aug[:n, n:] = Ad, Bd
+    L = scipy.linalg.logm(aug)
+    if np.max(np.abs(np.imag(L)), initial=0.0) > 1e-8 * max(1.0, np.max(np.abs(L), initial=0.0)):
+        raise DesignError("matrix logarithm of the ZOH realisation is not real")
+    L = np.real(L) / dt
+    return L[:n, :n], L[:n, n:]
 
 
 def residualize(A, B, slow, fast) -> tuple[np.ndarray, np.ndarray]:

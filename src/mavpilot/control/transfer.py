@@ -9,7 +9,7 @@ the leading coefficients, not the DC gain). Conversions wrap python-control:
   offer. For a discrete realisation (Ad, Bd) sampled with period T, the ZOH
   identity ``expm([[A, B], [0, 0]] T) = [[Ad, Bd], [0, I]]`` gives
   ``[[A, B], [0, 0]] = logm([[Ad, Bd], [0, I]]) / T`` (principal matrix log,
-  scipy.linalg.logm). It needs no eigenvalue of Ad on the closed negative
+  :func:`mavpilot.control.statespace.undiscretize`). It needs no eigenvalue of Ad on the closed negative
   real axis (a pole at z = 0 or z < 0 has no continuous ZOH equivalent);
   such systems raise :class:`ConversionError`.
 * :func:`resample_zoh` changes the sampling rate. A slower rate that is an
@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-import scipy.linalg
+
+from mavpilot.control import statespace
 
 
 class ConversionError(ValueError):
@@ -108,24 +109,13 @@ def d2c_zoh(sys) -> control.TransferFunction:
     dt = float(tf.dt)
     ss = _ss(tf)
     ad, bd, c, d = (np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D))
-    n, m = bd.shape
-    if n == 0:  # static gain: same in continuous time
+    if bd.shape[0] == 0:  # static gain: same in continuous time
         return control.tf(np.asarray(d).ravel()[:1], [1.0])
-    eig = np.linalg.eigvals(ad)
-    bad = eig[(np.abs(eig.imag) < 1e-12) & (eig.real <= 1e-12)]
-    if bad.size:
-        raise ConversionError(
-            f"pole(s) at z = {', '.join(f'{p.real:.4g}' for p in bad)} on the non-positive real axis "
-            "have no continuous zero-order-hold equivalent")
-    big = np.zeros((n + m, n + m))
-    big[:n, :n] = ad
-    big[:n, n:] = bd
-    big[n:, n:] = np.eye(m)
-    log = scipy.linalg.logm(big)
-    if np.max(np.abs(np.imag(log))) > 1e-8 * max(1.0, np.max(np.abs(log))):
-        raise ConversionError("matrix logarithm of the ZOH realisation is not real")
-    log = np.real(log) / dt
-    return as_tf(control.ss(log[:n, :n], log[:n, n:], c, d))
+    try:
+        a, b = statespace.undiscretize(ad, bd, dt)
+    except statespace.DesignError as exc:
+        raise ConversionError(str(exc)) from None
+    return as_tf(control.ss(a, b, c, d))
 
 
 def resample_zoh(sys, dt_new_s: float) -> control.TransferFunction:
