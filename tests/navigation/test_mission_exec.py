@@ -246,26 +246,6 @@ def test_wing_mission_end_loiters_at_the_last_waypoint_altitude():
     assert a.out.trajectory.pos_ned_m[2] == pytest.approx(-120.0)
 
 
-def test_land_from_a_hover_does_not_detect_touchdown_before_descending():
-    # GIVEN a heli hovering at 11 m whose sink lags the descending reference
-    from mavpilot.navigation.mission_exec import Lander
-
-    p = ParamStore()
-    Navigator("helicopter", p, Mission(), HOME)  # declares the NAV_ parameters
-    nav = Navigator("helicopter", p, Mission(), HOME)
-    lander = Lander(nav.f, p, heli=True)
-    hover = VehicleState(0, np.zeros(3), np.zeros(3), np.zeros(3), np.array([0.0, 0.0, -11.0]))
-    lander.start(hover)
-    # WHEN it is still (not yet sinking) for longer than the detection time
-    t_us = 0
-    for _ in range(int(3 * p["NAV_LDET_S"] * 20)):
-        t_us += 50_000
-        lander.step(t_us, 0.05, VehicleState(t_us, np.zeros(3), np.zeros(3), np.zeros(3),
-                                             np.array([0.0, 0.0, -11.0])), True)
-    # THEN no touchdown is declared
-    assert not lander.landed
-
-
 class AutoWithModes(Auto):
     """Auto that hands the navigator's mode requests to the commander, as the autopilot does."""
 

@@ -35,7 +35,8 @@ from mavpilot.navigation.geodesy import GeoOrigin
 from mavpilot.navigation.guidance import HeliFlyer, param_defs
 from mavpilot.navigation.wing_guidance import WingFlyer
 from mavpilot.navigation.mission import Mission
-from mavpilot.navigation.mission_exec import Climber, Lander, MissionExecutor, Returner
+from mavpilot.navigation.flight_tasks import Climber, Lander, Returner
+from mavpilot.navigation.mission_exec import MissionExecutor
 from mavpilot.params import ParamStore
 from mavpilot.topics import NAN3, AttitudeSetpoint, TrajectorySetpoint, VehicleState
 
