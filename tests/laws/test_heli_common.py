@@ -52,3 +52,37 @@ def test_trim_learner_learns_below_the_speed_gate_and_holds_above():
     off = hc.TrimLearner(tau_s=0.0)
     off.update(0.1, 0.1, 0.0, 0.02)
     assert off.trim == [0.0, 0.0]
+
+
+class _Vehicle:
+    """The two parts of a vehicle file param_table reads: ``path`` and ``section()``."""
+
+    path = "test.toml"
+
+    def __init__(self, laws: dict, actuators=None) -> None:
+        self._laws = laws
+        self._act = actuators or {"min": [-1.0] * 4, "max": [1.0] * 4}
+
+    def section(self, *names):
+        return self._act if names == ("actuators",) else self._laws.get(names[1], {})
+
+
+_ROWS = [("X_GAIN", "fb_gain", 0.0, 10.0, "", "a fall-back gain")]
+_SHARED = {"fb_gain": ("cascaded", "gain")}
+
+
+def test_param_table_takes_a_shared_default_from_the_other_law_unless_set_here():
+    # GIVEN a key only the other law's section has, THEN that value is the default
+    shared = hc.param_table(_Vehicle({"lqg": {}, "cascaded": {"gain": 2.5}}), "lqg", _ROWS, False, _SHARED)
+    assert [(d.name, d.default) for d in shared] == [("X_GAIN", 2.5)]
+    # GIVEN the law's own section sets it, THEN its own value wins
+    own = hc.param_table(_Vehicle({"lqg": {"fb_gain": 4.0}, "cascaded": {"gain": 2.5}}), "lqg", _ROWS,
+                         False, _SHARED)
+    assert own[0].default == 4.0
+
+
+def test_param_table_names_both_places_when_neither_has_the_key():
+    from mavpilot.models import VehicleFileError
+
+    with pytest.raises(VehicleFileError, match=r"\[laws.lqg\] has no 'fb_gain' or \[laws.cascaded\] 'gain'"):
+        hc.param_table(_Vehicle({"lqg": {}, "cascaded": {}}), "lqg", _ROWS, False, _SHARED)

@@ -154,23 +154,30 @@ def check_dt(t_us: int, last_us: int | None, nominal_s: float) -> float:
     return d
 
 
-def param_table(vehicle, section: str, rows, safety: bool = True) -> list:
+def param_table(vehicle, section: str, rows, safety: bool = True, shared: dict | None = None) -> list:
     """ParamDefs from ``(NAME, toml_key, min, max, unit, description[, default])`` rows.
 
-    Defaults come from ``[laws.<section>]`` of the vehicle file; a row with a
-    seventh element uses it when the file has no such key (additions that
-    older vehicle files predate); with
+    Defaults come from ``[laws.<section>]`` of the vehicle file; a key the
+    section lacks is looked up in ``shared`` (``{key: (other_section,
+    other_key)}``: a design part one law takes from another, one number in
+    the file for both); a row with a seventh element uses it when neither
+    has the key (additions that older vehicle files predate); with
     ``safety`` the shared output-limit parameters ``HELI_SMIN_*`` /
     ``HELI_SMAX_*`` are added with defaults from ``[actuators].safety_min/max``.
     """
     from mavpilot.models import VehicleFileError
     from mavpilot.params import ParamDef
 
-    table = vehicle.section("laws", section)
+    table = dict(vehicle.section("laws", section))
+    for key, (other, other_key) in (shared or {}).items():
+        src = vehicle.section("laws", other)
+        if key not in table and other_key in src:
+            table[key] = src[other_key]
     defs = []
     for name, key, lo, hi, unit, text, *fallback in rows:
         if key not in table and not fallback:
-            raise VehicleFileError(f"{vehicle.path}: [laws.{section}] has no {key!r}")
+            where = f" or [laws.{shared[key][0]}] {shared[key][1]!r}" if shared and key in shared else ""
+            raise VehicleFileError(f"{vehicle.path}: [laws.{section}] has no {key!r}{where}")
         defs.append(ParamDef(name, float(table.get(key, fallback[0] if fallback else 0.0)), lo, hi, unit, text))
     if safety:
         act = vehicle.section("actuators")

@@ -15,8 +15,8 @@ yaw-rate feed-forward.
 Attitude-only fall-back (velocity not valid, e.g. GPS lost): the seed's
 fall-back is the cascaded law's attitude loop, and so is this one, flown by
 the same code (:class:`~mavpilot.laws.heli_law.HeliLaw`) with its own
-``HLQG_FB_*`` parameters (defaults equal to the cascaded law's; no climb
-feed-forward, no tilt limit): coupled
+``HLQG_FB_*`` parameters (defaults taken from ``[laws.cascaded]`` unless
+``[laws.lqg]`` sets ``fb_<key>``; no climb feed-forward, no tilt limit): coupled
 roll/pitch LQR with tracking on the residualised attitude model, the placed
 yaw law with gyro-state and disturbance observer (:class:`heli_common.YawLoop`),
 collective from the filtered baro climb rate with an altitude hold, and
@@ -85,6 +85,14 @@ _ROWS = [
     *lift_rows("HLQG"),  # fall-back take-off ramp (addition; see LiftOffRamp)
 ]
 
+#: The fall-back is the cascaded law's attitude loop: its defaults are [laws.cascaded]'s
+#: unless [laws.lqg] sets a key of its own (the HLQG_ parameters still tune it apart).
+_FROM_CASCADED = {
+    **{f"fb_{k}": ("cascaded", k) for k in ("q_att", "q_rate", "r_cyc", "yaw_kp", "yaw_kr", "yaw_kfb",
+                                            "yaw_obs_pole", "yaw_dob_pole", "kv_z")},
+    **{k: ("cascaded", k) for k in ("trim_tau", "trim_vmax", "lift_rate", "lift_max", "lift_alt_m")},
+}
+
 _MEAS = ("u", "v", "p", "q", "phi", "theta", "w", "r")
 
 
@@ -142,7 +150,7 @@ class LqgLaw(HeliLaw):
 
     @classmethod
     def param_defs(cls, vehicle):
-        return hc.param_table(vehicle, "lqg", _ROWS)
+        return hc.param_table(vehicle, "lqg", _ROWS, shared=_FROM_CASCADED)
 
     @property
     def unmeasured_estimate(self) -> np.ndarray:
