@@ -4,9 +4,11 @@ A ground station sends HEARTBEAT (type GCS) at 1 Hz of *wall-clock* time.
 The rule (mavpilot.commander.failsafe): lost after
 max(FS_GCS_TIMEOUT_S = 5, FS_GCS_MISSED = 5 x measured heartbeat period)
 of simulation time with nothing heard; armed only after GCS heartbeats
-were seen. At 1x that is 5 s; flat out (speed-up 100 asked, about 20x on
-two cores) the period is ~20 s of sim time, so the failsafe must stay quiet
-for 200 s of sim time and still fire once the heartbeats stop.
+were seen. At 1x that is 5 s; sped up 20x the period is ~20 s of sim time,
+so the failsafe must stay quiet for 200 s of sim time and still fire once
+the heartbeats stop. (20x, not flat out: every machine keeps that pace, so
+the window always holds ten heartbeats; flat out, a fast machine passes
+200 s of sim time between two of them.)
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ pytestmark = pytest.mark.integration
 MAV = mavutil.mavlink
 RTL, GUIDED = 6, 4  # ArduCopter mode numbers
 FS_GCS_TIMEOUT_S = 5.0
+SPED_UP = 20.0  # times real time: a 1 Hz wall-clock heartbeat every ~20 s of sim time
 
 
 wait_prearm = ex.wait_prearm
@@ -141,7 +144,7 @@ def test_gcs_loss_at_1x_triggers_rtl_within_the_timeout(sitl_factory):
 
 
 def test_sped_up_gcs_at_1hz_wall_never_trips_and_a_silent_script_never_arms_it(sitl_factory):
-    s = sitl_factory("heli", speedup=100)
+    s = sitl_factory("heli", speedup=SPED_UP)
     m = ex.connect(s.url())
     w = Watch(m)
 
