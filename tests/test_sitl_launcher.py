@@ -54,22 +54,57 @@ def test_a_killed_child_is_named_with_its_signal(capsys):
     assert "was killed by SIGKILL" in capsys.readouterr().err
 
 
-def test_auto_placement_gives_plant_and_autopilot_a_cpu_each_offset_by_instance():
+def test_auto_placement_gives_plant_and_autopilot_a_cpu_each_the_instances_pair():
     import os
 
     from mavpilot.sitl_launcher import SPIN_WAIT_TRIES, Placement, choose_placement
 
     allowed = sorted(os.sched_getaffinity(0))
-    n = len(allowed)
-    p0, p1 = choose_placement("auto", 0), choose_placement("auto", 1)
-    if n == 1:
+    p0 = choose_placement("auto", 0, running=set())
+    if len(allowed) == 1:
         assert p0 == Placement(allowed[0], allowed[0], 0)  # one CPU: shared, no polling
     else:
         assert p0 == Placement(allowed[-1], allowed[-2], SPIN_WAIT_TRIES)
-        assert (p1.plant_cpu, p1.autopilot_cpu) == (allowed[-1 - 2 % n], allowed[-1 - 3 % n])
         assert "spin-wait" in p0.describe()
+    # On 8 CPUs instance N takes pair N counted down from the last, modulo the four pairs.
+    eight = list(range(8))
+    assert [(p.plant_cpu, p.autopilot_cpu) for p in (choose_placement("auto", i, eight, set()) for i in range(5))] \
+        == [(7, 6), (5, 4), (3, 2), (1, 0), (7, 6)]
+    # Alone on 2 CPUs any instance (the test harness's are 20 and up) has the pair.
+    assert choose_placement("auto", 23, [0, 1], set()) == Placement(1, 0, SPIN_WAIT_TRIES)
+    assert choose_placement("auto", 0, [3], {1}) == Placement(3, 3, 0)
     assert choose_placement("none", 0) == Placement(None, None, 0)
     assert choose_placement("none", 0).describe() == ""
+
+
+def test_auto_runs_unpinned_when_another_running_sitl_has_the_pair_and_says_why():
+    from mavpilot.sitl_launcher import SPIN_WAIT_TRIES, Placement, choose_placement
+
+    # GIVEN instance 0 running on a 2-CPU machine, WHEN instance 1 asks for auto
+    p = choose_placement("auto", 1, [0, 1], {0, 1})  # its own entry is ignored
+    # THEN it is unpinned and blocking (not polling on instance 0's pair), and says so
+    assert (p.plant_cpu, p.autopilot_cpu, p.spin_wait) == (None, None, 0)
+    assert "CPU pair 1,0 is instance 0's" in p.describe() and "--cpu none" in p.describe()
+    # On 4 CPUs instance 1 has a pair of its own beside instance 0; instance 2 shares 0's.
+    assert choose_placement("auto", 1, [0, 1, 2, 3], {0}) == Placement(1, 0, SPIN_WAIT_TRIES)
+    assert choose_placement("auto", 2, [0, 1, 2, 3], {0}).plant_cpu is None
+
+
+def test_running_instances_finds_a_bound_simulator_port():
+    import socket
+
+    from mavpilot.sitl_harness import free_instance, release_instance
+    from mavpilot.sitl_launcher import SIM_PORT_BASE, running_instances
+
+    n = free_instance()
+    try:
+        assert n not in running_instances(n + 1)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", SIM_PORT_BASE + n))
+            s.listen(1)
+            assert n in running_instances(n + 1)
+    finally:
+        release_instance(n)
 
 
 def test_explicit_cpus_and_bad_cpu_choices():
@@ -111,3 +146,17 @@ def test_pin_sets_each_process_affinity_and_reports_a_refusal():
             k.kill()
             k.wait()
     assert pin(place, kids[0].pid, kids[1].pid).plant_cpu is None  # the processes are gone: reported, not raised
+
+
+def test_banner_lists_the_outs_this_instance_sends_to():
+    from types import SimpleNamespace
+
+    from mavpilot.sitl_launcher import _where_to_connect, instance_ports
+
+    args = SimpleNamespace(instance=1)
+    default = _where_to_connect(args, instance_ports(1, ["udpout:10.0.0.5:14555"]))
+    assert default[0].startswith("udp 127.0.0.1:14550 (QGroundControl")
+    assert default[1] == "udp 127.0.0.1:14541 (MAVSDK udpin://0.0.0.0:14541)"
+    assert default[2:] == ["udpout:10.0.0.5:14555", "tcp 127.0.0.1:5770"]
+    quiet = _where_to_connect(args, instance_ports(1, ["udpout:127.0.0.1:15000"], default_outs=False))
+    assert quiet == ["udpout:127.0.0.1:15000", "tcp 127.0.0.1:5770"]  # no 14550/14540 claimed

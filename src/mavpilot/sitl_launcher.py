@@ -23,7 +23,7 @@ that child's code, or 1 for a killed one. Ctrl-C / SIGTERM stop both (by
 PID) and exit 0.
 
 One vehicle's plant and autopilot each get a CPU of their own (``--cpu``,
-by default the last two allowed CPUs, offset by the instance) and poll the
+by default the instance's pair counted down from the last allowed CPU) and poll the
 simulator link a bounded number of times before a read blocks
 (:mod:`mavpilot.mavlink.spin_wait`): in lockstep they hand every step back
 and forth, and a blocking hand-over across CPUs costs a cross-CPU wake-up,
@@ -32,9 +32,12 @@ own work (tools/bench_sitl.py prints both). Polling removes the wake-up and
 lets the autopilot's post-answer work overlap the plant's step. On one CPU
 both share it and block. A team is not pinned: its hosts run in parallel.
 Several single-vehicle SITLs at once on fewer than two CPUs per vehicle
-oversubscribe the machine with polling processes: there ``--cpu none``
-lets the scheduler pair them up (two at once on this 2-CPU VM: 82x each
-unpinned, 62x each with ``auto``).
+oversubscribe the machine with polling processes: there ``auto`` runs an
+instance whose pair another running SITL has unpinned and blocking (it
+looks for bound simulator ports), and ``--cpu none`` for every instance lets
+the scheduler pair them up (two at once on a 2-CPU VM, each with a reading
+ground station: ~79x each with ``none``, 88x + 35x with ``auto``, ~43x each
+with both pinned to one pair).
 
 ``--sim-pty`` runs the simulator link over a pseudo-terminal pair at
 921600 baud (the plant's ``--pty``, the autopilot's ``--sim serial:``),
@@ -46,6 +49,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -169,10 +173,7 @@ def _main_single(args) -> int:
         print(f"mavpilot sitl: {args.vehicle} instance {args.instance} (sysid {args.sysid}), "
               f"speedup {args.speedup:g}, seed {args.seed}", flush=True)
         print(f"  plant pid {plant.proc.pid}, autopilot pid {ap.proc.pid}{place.describe()}", flush=True)
-        print(f"  ground stations: udp 127.0.0.1:{GCS_UDP_PORT} (QGroundControl, MAVProxy "
-              f"--master=udpin:0.0.0.0:{GCS_UDP_PORT}), udp 127.0.0.1:{API_UDP_PORT_BASE + args.instance} "
-              f"(MAVSDK udpin://0.0.0.0:{API_UDP_PORT_BASE + args.instance}), "
-              f"tcp 127.0.0.1:{ports.tcp_port}", flush=True)
+        print(f"  ground stations: {', '.join(_where_to_connect(args, ports))}", flush=True)
         if sim:
             print(f"  simulator link: {sim} (pseudo-terminal)", flush=True)
         return supervise(children)
@@ -185,6 +186,15 @@ def _main_single(args) -> int:
             workdir.rmdir()
 
 
+def _where_to_connect(args, ports: InstancePorts) -> list[str]:
+    """The banner's ground-station addresses: the outs this instance sends to, and its TCP server."""
+    api = API_UDP_PORT_BASE + args.instance
+    named = {f"udpout:127.0.0.1:{GCS_UDP_PORT}": f"udp 127.0.0.1:{GCS_UDP_PORT} (QGroundControl, MAVProxy "
+                                                 f"--master=udpin:0.0.0.0:{GCS_UDP_PORT})",
+             f"udpout:127.0.0.1:{api}": f"udp 127.0.0.1:{api} (MAVSDK udpin://0.0.0.0:{api})"}
+    return [named.get(o, o) for o in ports.outs] + [f"tcp 127.0.0.1:{ports.tcp_port}"]
+
+
 SPIN_WAIT_TRIES = 1000  # polls (~1 us each) before a simulator read blocks; flat-out waits take ~50-150
 
 
@@ -195,32 +205,61 @@ class Placement:
     plant_cpu: int | None
     autopilot_cpu: int | None
     spin_wait: int = 0
+    note: str = ""  # why auto left it unpinned
 
     def describe(self) -> str:
         if self.plant_cpu is None:
-            return ""
+            return f", {self.note}" if self.note else ""
         if self.plant_cpu == self.autopilot_cpu:
             return f", both on CPU {self.plant_cpu}"
         return (f", plant on CPU {self.plant_cpu}, autopilot on CPU {self.autopilot_cpu}"
                 f" (spin-wait {self.spin_wait})")
 
 
-def choose_placement(choice: str, instance: int) -> Placement:
+def running_instances(span: int = 500) -> set[int]:
+    """Instances below ``span`` whose simulator port (``SIM_PORT_BASE`` + N) is bound: SITLs running here."""
+    out = set()
+    for n in range(span):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", SIM_PORT_BASE + n))
+            except OSError:
+                out.add(n)
+    return out
+
+
+def choose_placement(choice: str, instance: int, allowed: list[int] | None = None,
+                     running: set[int] | None = None) -> Placement:
     """``--cpu`` ("auto", "none", "N" or "A,B") as a :class:`Placement` for ``instance``.
 
-    auto: with two or more CPUs the plant and the autopilot each get one (offset
-    by the instance) and poll the simulator link before blocking
-    (:mod:`mavpilot.mavlink.spin_wait`), so they overlap and no hand-over waits for
-    a wake-up; with one CPU both share it.
+    auto: with two or more CPUs the plant and the autopilot each get one, the
+    instance's pair counted down from the last of ``allowed`` (default this
+    process's CPUs; instance N takes pair N modulo the number of pairs), and
+    poll the simulator link before blocking (:mod:`mavpilot.mavlink.spin_wait`),
+    so they overlap and no hand-over waits for a wake-up; with one CPU both
+    share it. When another instance in ``running`` (default: the simulator
+    ports bound now, :func:`running_instances`) has the same pair, this one
+    runs unpinned and blocking instead: two SITLs pinned to one pair cannot be
+    balanced (on 2 CPUs, with a reading ground station each: ~43x each with
+    both pinned, 88x + 35x with the second unpinned, ~79x each with
+    ``--cpu none`` for both).
     """
     if choice == "none" or not hasattr(os, "sched_setaffinity"):
         return Placement(None, None)
-    allowed = sorted(os.sched_getaffinity(0))
+    allowed = sorted(os.sched_getaffinity(0) if allowed is None else allowed)
     n = len(allowed)
     if choice == "auto":
         if n == 1:
             return Placement(allowed[0], allowed[0])
-        return Placement(allowed[-1 - (2 * instance) % n], allowed[-1 - (2 * instance + 1) % n], SPIN_WAIT_TRIES)
+        pairs = n // 2
+        k = instance % pairs
+        others = (running_instances() if running is None else set(running)) - {instance}
+        sharing = sorted(j for j in others if j % pairs == k)
+        if sharing:
+            return Placement(None, None, 0, note=(
+                f"unpinned: the CPU pair {allowed[-1 - 2 * k]},{allowed[-2 - 2 * k]} is instance "
+                f"{sharing[0]}'s (several SITLs on this machine run best with --cpu none for each)"))
+        return Placement(allowed[-1 - 2 * k], allowed[-2 - 2 * k], SPIN_WAIT_TRIES)
     from mavpilot.cli import CliError
 
     try:
