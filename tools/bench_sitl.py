@@ -93,14 +93,23 @@ def _cpu_s(pids: list[int]) -> dict[int, float]:
     return out
 
 
-def _latest_boot_ms(m) -> int | None:
-    """Read what is queued; the last time_boot_ms in it (the vehicle's clock now)."""
+def _latest_boot_ms(m, live_s: float = 0.1) -> int | None:
+    """The vehicle's clock now: the last time_boot_ms after draining what is queued and then
+    reading live traffic for ``live_s`` of wall time.
+
+    After a window of not reading, the socket buffer holds only the first few seconds
+    of sim time after it filled (the kernel drops the rest): the drain can empty it
+    before a new datagram arrives, so its last message alone would be seconds old.
+    """
     boot = None
     deadline = time.monotonic() + 5.0
+    live_until = None
     while time.monotonic() < deadline:
         msg = m.recv_match(blocking=False)
         if msg is None:
-            if boot is not None:
+            if boot is not None and live_until is None:
+                live_until = time.monotonic() + live_s  # drained: now read what arrives
+            if live_until is not None and time.monotonic() >= live_until:
                 return boot
             time.sleep(0.0005)
         elif hasattr(msg, "time_boot_ms"):
