@@ -54,6 +54,7 @@ import pymavlink_flight  # noqa: E402  (the example's take-off: GUIDED, arm, NAV
 
 MAV = mavutil.mavlink
 HOVER_ALT_M = 10.0
+TARGET_X = 100.0  # the speed target: the helicopter at its full control rate, a ground station attached
 
 
 def _connect(s, port: int | None = None):
@@ -355,9 +356,12 @@ def main(argv=None) -> int:
     log_dir = Path(tempfile.mkdtemp(prefix="bench_sitl_"))
     print("lockstep speed with a ground station attached (simulated s per wall s)")
     print(f"  ({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} before the runs)")
+    reading: dict[str, float] = {}  # helicopter: client -> median speed while it reads everything
     for vehicle in args.vehicles.split(","):
         results = [speed_run(vehicle, args.seconds, log_dir) for _ in range(args.runs)]
         ratios = [r for r, _, _ in results]
+        if vehicle == "heli":
+            reading["pymavlink"] = statistics.median(ratios)
         runs = ", ".join(f"{r:.1f}" for r in ratios)
         cpu = {k: statistics.median(c[k] for _, c, _ in results if k in c)
                for k in ("plant", "autopilot", "this ground station") if any(k in c for _, c, _ in results)}
@@ -368,9 +372,16 @@ def main(argv=None) -> int:
         print(f"  {'':7s} with the GCS reading nothing: median {statistics.median(u for _, _, u in results):6.1f}x")
         if args.mavsdk:
             sdk = [mavsdk_speed_run(vehicle, args.seconds, log_dir) for _ in range(args.runs)]
+            if vehicle == "heli":
+                reading["MAVSDK"] = statistics.median(r for r, _ in sdk)
             print(f"  {'':7s} with MAVSDK (C++) reading: median {statistics.median(r for r, _ in sdk):6.1f}x   "
                   f"runs: {', '.join(f'{r:.1f}' for r, _ in sdk)}   (its CPU "
                   f"{statistics.median(c for _, c in sdk):.0f} us/step)")
+    if reading:
+        worst = min(reading.values())
+        print(f"  target: the helicopter at >= {TARGET_X:g}x with a ground station reading: "
+              f"{'met' if worst >= TARGET_X else 'NOT met'} ("
+              + ", ".join(f"{k} {v:.1f}x" for k, v in reading.items()) + ")")
     print("\nwhere a lockstep step goes (CPU us per step; median of --runs)")
     rt = {mode: statistics.median(switch_round_trip_us(mode=mode) for _ in range(args.runs))
           for mode in ("block", "one-cpu", "poll")}
