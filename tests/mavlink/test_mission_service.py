@@ -113,6 +113,19 @@ def test_upload_accepted_replaces_mission_and_calls_hook(rig):
     assert svc.mission.current_seq == 1  # seq 0 is home
 
 
+
+def test_upload_with_a_do_set_mode_item_is_accepted():
+    rec = Rec()
+    svc = MissionService(m.Mission(), rec, modes=frozenset({0, 4, 5}))
+    items = [home_item(), item(1, x=HOME_X + 500),
+             item(2, m.DO_SET_MODE, frame=m.FRAME_MISSION, p=(m.MODE_FLAG_CUSTOM, 4, 0, 0), x=0, y=0, z=0),
+             item(3, x=HOME_X - 500)]
+    assert upload(svc, rec, items) == mv.MAV_MISSION_ACCEPTED
+    assert (svc.mission[2].command, svc.mission[2].param2) == (m.DO_SET_MODE, 4.0)
+    bad = items[:2] + [item(2, m.DO_SET_MODE, frame=m.FRAME_MISSION, p=(1, 99, 0, 0), x=0, y=0, z=0)] + items[3:]
+    assert upload(svc, rec, bad) == mv.MAV_MISSION_INVALID_PARAM2  # no mode 99 on this vehicle
+    assert len(svc.mission) == 4 and svc.mission[2].param2 == 4.0  # the old mission kept
+
 # One row per MAV_MISSION_RESULT error path of an item: (bad item at seq 1, expected result).
 ITEM_ERRORS = [
     # command outside SUPPORTED_COMMANDS (DO_SET_SERVO)

@@ -61,7 +61,8 @@ class GcsInterface:
         self.commands = CommandService(router, clock=self._now_us, sysid=sysid)
         self.params = ParamService(autopilot.params, router, sysid=sysid)
         self.missions = MissionService(autopilot.mission, router.send, params=autopilot.params,
-                                       on_guided_goto=self._guided_goto, sysid=sysid)
+                                       on_guided_goto=self._guided_goto, sysid=sysid,
+                                       modes=frozenset(self.modes.mapping().values()))
         self.streams = StreamService(router, sysid=sysid)
         self.ftp = FtpService(router, sysid=sysid)
         self.text = StatusTextOut(router)

@@ -25,7 +25,6 @@ POSITION_COMMANDS = frozenset({m.NAV_WAYPOINT, m.NAV_LOITER_UNLIM, m.NAV_LOITER_
 POSITION_FRAMES = m.GLOBAL_FRAMES | m.RELATIVE_FRAMES
 
 
-
 class _Rule(NamedTuple):
     """Accepted range of one parameter. ``nan``: None rejects NaN, else NaN -> ``nan``."""
 
@@ -54,6 +53,8 @@ PARAM_RULES: dict[int, tuple[_Rule | None, ...]] = {
                 _Rule(-1.0, UINT16_MAX, None, True), None, None),  # repeat, -1 forever
     m.DO_CHANGE_SPEED: (_Rule(0.0, 3.0, None, True), _Rule(-2.0, _INF),  # type, m/s
                         _Rule(-2.0, 100.0, -1.0), None),  # throttle %
+    m.DO_SET_MODE: (_Rule(0.0, 255.0, None, True),  # MAV_MODE flags: CUSTOM_MODE_ENABLED required
+                    _Rule(0.0, 4294967295.0, None, True), None, None),  # custom mode number
 }
 _PARAM_RESULTS = (R.MAV_MISSION_INVALID_PARAM1, R.MAV_MISSION_INVALID_PARAM2,
                   R.MAV_MISSION_INVALID_PARAM3, R.MAV_MISSION_INVALID_PARAM4)
@@ -92,11 +93,12 @@ def _coord_e7(value: float | int, is_int: bool, limit_deg: float, result: int, n
     return int(value)
 
 
-def item_from_msg(msg: Any, max_alt_m: float = _INF) -> m.MissionItem:
+def item_from_msg(msg: Any, max_alt_m: float = _INF, modes: frozenset[int] | None = None) -> m.MissionItem:
     """Validate a MISSION_ITEM_INT or MISSION_ITEM and convert it to a MissionItem.
 
     Raises :class:`MissionReject` with the specific MAV_MISSION_RESULT.
-    DO_JUMP targets are checked against the mission length separately.
+    DO_JUMP targets are checked against the mission length separately;
+    a DO_SET_MODE's mode against ``modes`` (the vehicle's mode numbers) when given.
     """
     is_int = msg.get_type() == "MISSION_ITEM_INT"
     cmd = int(msg.command)
@@ -107,6 +109,12 @@ def item_from_msg(msg: Any, max_alt_m: float = _INF) -> m.MissionItem:
         raise MissionReject(R.MAV_MISSION_UNSUPPORTED_FRAME, f"frame {msg.frame} not supported")
     p = [_param(i, v, rule) for i, (v, rule) in
          enumerate(zip((msg.param1, msg.param2, msg.param3, msg.param4), PARAM_RULES[cmd]))]
+    if cmd == m.DO_SET_MODE:
+        if not int(p[0]) & m.MODE_FLAG_CUSTOM:
+            raise MissionReject(R.MAV_MISSION_INVALID_PARAM1,
+                                f"DO_SET_MODE param1 = {p[0]:g} lacks MAV_MODE_FLAG_CUSTOM_MODE_ENABLED")
+        if modes is not None and int(p[1]) not in modes:
+            raise MissionReject(R.MAV_MISSION_INVALID_PARAM2, f"DO_SET_MODE: no mode {p[1]:g}")
     x, y, z = 0, 0, 0.0
     if has_pos:
         x = _coord_e7(msg.x, is_int, 90.0, R.MAV_MISSION_INVALID_PARAM5_X, "latitude")

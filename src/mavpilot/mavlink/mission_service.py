@@ -120,7 +120,8 @@ class MissionService:
 
     def __init__(self, mission: m.Mission, send: Sender, *, params: ParamStore | None = None,
                  on_guided_goto: GuidedFn | None = None, on_change_alt: GuidedFn | None = None,
-                 on_mission_changed: Callable[[], None] | None = None, sysid: int = 1) -> None:
+                 on_mission_changed: Callable[[], None] | None = None, sysid: int = 1,
+                 modes: frozenset[int] | None = None) -> None:
         if not callable(send):
             raise TypeError("send must be a callable send(msg, to)")
         self.mission = mission
@@ -131,6 +132,7 @@ class MissionService:
         self.on_change_alt = on_change_alt
         self.on_mission_changed = on_mission_changed
         self.sysid = sysid
+        self.modes = modes  # the vehicle's mode numbers: a DO_SET_MODE item must name one
         self.mission_state = R.MISSION_STATE_NO_MISSION  # navigator updates ACTIVE/PAUSED/COMPLETE
         self.mission_mode = 0
         self.now_us = 0
@@ -222,7 +224,7 @@ class MissionService:
                 self._request(up)  # drop it and ask again for the one we need
             return
         try:
-            item = item_from_msg(msg, self.params["MIS_MAX_ALT_M"])
+            item = item_from_msg(msg, self.params["MIS_MAX_ALT_M"], self.modes)
             check_jump(item, up.count)
         except MissionReject as exc:
             self._fail(src, exc.result, f"mission item {msg.seq}: {exc}")
@@ -351,7 +353,7 @@ class MissionService:
         try:
             if msg.command not in GUIDED_COMMANDS:
                 raise MissionReject(R.MAV_MISSION_UNSUPPORTED, f"guided command {msg.command}")
-            item = item_from_msg(msg, self.params["MIS_MAX_ALT_M"])
+            item = item_from_msg(msg, self.params["MIS_MAX_ALT_M"], self.modes)
         except MissionReject as exc:
             self._fail(src, exc.result, f"guided: {exc}", end_upload=False)
             return
