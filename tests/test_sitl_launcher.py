@@ -160,3 +160,20 @@ def test_banner_lists_the_outs_this_instance_sends_to():
     assert default[2:] == ["udpout:10.0.0.5:14555", "tcp 127.0.0.1:5770"]
     quiet = _where_to_connect(args, instance_ports(1, ["udpout:127.0.0.1:15000"], default_outs=False))
     assert quiet == ["udpout:127.0.0.1:15000", "tcp 127.0.0.1:5770"]  # no 14550/14540 claimed
+
+
+def test_forwarded_values_that_start_with_a_minus_reach_the_children_whole():
+    from mavpilot.cli import build_parser
+    from mavpilot.sitl_launcher import autopilot_argv, instance_ports, plant_argv
+
+    args = build_parser().parse_args(["sitl", "--vehicle", "heli", "--home=-35.36,149.17,584",
+                                      "--wind=3,270", "--tlog-dir=-logs"])
+    plant = plant_argv(args, 0, 4560)
+    ap = autopilot_argv(args, 0, instance_ports(0))
+    assert "--home=-35.36,149.17,584" in plant and "--home=-35.36,149.17,584" in ap
+    assert "--wind=3,270" in plant and "--tlog-dir=-logs" in ap
+    # and the children's own parsers take them as values
+    from sitl.__main__ import build_parser as plant_parser
+
+    assert plant_parser().parse_args(plant[3:]).home == "-35.36,149.17,584"
+    assert build_parser().parse_args(ap[3:]).home == "-35.36,149.17,584"

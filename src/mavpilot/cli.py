@@ -78,7 +78,8 @@ def _add_sitl(sub) -> None:
     p.add_argument("--spacing", type=float, default=5.0, metavar="M", help="--count line spacing (m)")
     p.add_argument("--hosts", type=int, default=None, metavar="H",
                    help="autopilot host processes for a team (default: one per core, at most N)")
-    p.add_argument("--home", default=None, metavar="LAT,LON,ALT", help="home position (default: CMAC, Canberra)")
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT",
+                   help="home position (default: CMAC, Canberra); a southern latitude as --home=-35.36,149.17,584")
     p.add_argument("--seed", type=int, default=1, help="seed for every noise source (a team: seed + index)")
     p.add_argument("--out", action="append", default=[], metavar="ADDR",
                    help="extra ground-station link (udpout:H:P, udpin:H:P, tcp:H:P, tcpin:H:P, serial:DEV:BAUD); "
@@ -128,7 +129,8 @@ def _add_autopilot(sub) -> None:
     p.add_argument("--serial", default=None, metavar="DEVICE", help="ground-station/telemetry radio on a serial device")
     p.add_argument("--baud", type=int, default=57600, help="baud rate for --serial")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
-    p.add_argument("--home", default=None, metavar="LAT,LON,ALT", help="home / estimator origin")
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT",
+                   help="home / estimator origin; a southern latitude as --home=-35.36,149.17,584")
     p.add_argument("--params", default=None, metavar="FILE", help="parameter file to load at start")
     p.add_argument("--tlog-dir", default=None, metavar="DIR", help="write one .tlog per ground-station link here")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key for ground-station links")

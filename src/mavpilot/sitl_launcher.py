@@ -118,13 +118,13 @@ def plant_argv(args, instance: int, sim_port: int) -> list[str]:
     argv = [sys.executable, "-m", "sitl", "--vehicle", args.vehicle, "--port", str(sim_port),
             "--speedup", str(args.speedup), "--seed", str(args.seed + instance)]
     if args.home:
-        argv += ["--home", args.home]
+        argv.append(f"--home={args.home}")  # one token: a southern latitude starts with "-"
     for opt in ("wind", "gusts", "turbulence", "gps_outage", "start", "alt", "battery_start"):
         value = getattr(args, opt, None)
         if value is not None:
-            argv += [f"--{opt.replace('_', '-')}", str(value)]
+            argv.append(f"--{opt.replace('_', '-')}={value}")
     for glitch in getattr(args, "gps_glitch", None) or []:
-        argv += ["--gps-glitch", glitch]
+        argv.append(f"--gps-glitch={glitch}")
     if getattr(args, "no_noise", False):
         argv.append("--no-noise")
     return argv
@@ -137,13 +137,13 @@ def autopilot_argv(args, instance: int, ports: InstancePorts, sim: str | None = 
     if args.law:
         argv += ["--law", args.law]
     if args.home:
-        argv += ["--home", args.home]
+        argv.append(f"--home={args.home}")
     for out in ports.outs:
         argv += ["--out", out]
     for opt in ("params", "tlog_dir", "signing_key", "flight_log"):
         value = getattr(args, opt, None)
         if value:
-            argv += [f"--{opt.replace('_', '-')}", str(value)]
+            argv.append(f"--{opt.replace('_', '-')}={value}")
     return argv
 
 
