@@ -177,3 +177,108 @@ def test_refused_while_armed_or_already_running(bench):
     assert bench.command(0, 0, 0, 0, 4, math.nan) == [M.MAV_RESULT_TEMPORARILY_REJECTED]
     bench._drain(0.2)
     assert "Accel calibration: disarm first" in bench.texts()
+
+
+# -- guided setpoints: POSITION_TARGET_TYPEMASK per axis ---------------------------------
+
+@pytest.fixture
+def guided(bench):
+    """The bench in GUIDED, with the navigator's guided_target calls recorded."""
+    from mavpilot.commander.modes import ModeTable
+
+    assert bench.ap.set_mode(ModeTable("helicopter").number("GUIDED"))[0] == M.MAV_RESULT_ACCEPTED
+    bench.run(0.2)
+    calls = []
+    bench.ap.guided_target = lambda pos, vel, yaw, yaw_rate: calls.append((pos, vel, yaw, yaw_rate)) or (True, "")
+    bench.calls = calls
+    return bench
+
+
+def _sent(bench, send) -> tuple:
+    bench.calls.clear()
+    send(bench.client.mav)
+    time.sleep(0.01)
+    bench.run(0.1, until=lambda got: bool(bench.calls))
+    assert bench.calls, "the setpoint did not reach the navigator"
+    return bench.calls[-1]
+
+
+VEL_YAW_IGNORED = (0b111 << 3) | (0b111 << 6) | (1 << 10) | (1 << 11)
+
+
+def test_an_ignored_z_is_not_commanded_but_x_and_y_are(guided):
+    pos, vel, yaw, _ = _sent(guided, lambda mav: mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, VEL_YAW_IGNORED | 0b100, 3.0, -2.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    np.testing.assert_array_equal(pos[:2], [3.0, -2.0])
+    assert math.isnan(pos[2])  # z = 0 in the message, but ignored: keep the altitude
+    assert vel is None and math.isnan(yaw)
+
+
+def test_velocity_axes_are_masked_one_by_one(guided):
+    pos, vel, _, _ = _sent(guided, lambda mav: mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b111 | (0b100 << 3) | (0b111 << 6) | (1 << 10) | (1 << 11),
+        0, 0, 0, 1.5, -0.5, 9.0, 0, 0, 0, 0, 0))
+    assert pos is None
+    np.testing.assert_array_equal(vel[:2], [1.5, -0.5])
+    assert math.isnan(vel[2])
+
+
+def test_body_frame_offset_with_one_horizontal_axis_ignored_is_rotated_by_the_heading(guided):
+    yaw = float(guided.ap.state.euler_rad[2])
+    here = np.array(guided.ap.state.pos_ned_m, float)
+    pos, _, _, _ = _sent(guided, lambda mav: mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_BODY_OFFSET_NED, VEL_YAW_IGNORED | 0b110, 5.0, 0.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    # 5 m straight ahead (the ignored y is no sideways offset), z not commanded
+    # (the estimate moves a little over the ticks the message takes to arrive)
+    np.testing.assert_allclose(pos[:2] - here[:2], [5.0 * math.cos(yaw), 5.0 * math.sin(yaw)], atol=0.1)
+    assert math.isnan(pos[2])
+
+
+def test_a_global_target_with_its_altitude_ignored_keeps_the_altitude(guided):
+    home = guided.ap.home
+    pos, _, _, _ = _sent(guided, lambda mav: mav.set_position_target_global_int_send(
+        0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, VEL_YAW_IGNORED | 0b100,
+        int(round(home.lat_deg * 1e7)) + 900, int(round(home.lon_deg * 1e7)), 0.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert pos[0] == pytest.approx(10.0, abs=0.2) and abs(pos[1]) < 0.2
+    assert math.isnan(pos[2])
+
+
+# -- commands: NaN means "unchanged", specific results ------------------------------------
+
+def _ack(bench, command: int, *params: float) -> int:
+    """Send COMMAND_LONG ``command`` with ``params`` (p1..p7) and tick until its ACK; the result."""
+    bench.got.clear()
+    p = list(params) + [0.0] * (7 - len(params))
+    bench.client.mav.command_long_send(1, 1, command, 0, *p)
+    time.sleep(0.01)
+
+    def acked(got):
+        return any(m.get_type() == "COMMAND_ACK" and m.command == command for m in got)
+
+    bench.run(1.0, until=acked)
+    acks = [m.result for m in bench.got if m.get_type() == "COMMAND_ACK" and m.command == command]
+    assert acks, f"no COMMAND_ACK for {command}"
+    return acks[-1]
+
+
+def test_arm_with_a_nan_force_parameter_arms_unforced(bench):
+    assert _ack(bench, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, math.nan) == M.MAV_RESULT_ACCEPTED
+    assert bench.ap.status.armed
+
+
+def test_set_mode_refuses_a_fractional_mode_number(bench):
+    assert _ack(bench, M.MAV_CMD_DO_SET_MODE, 1, 4.7) == M.MAV_RESULT_DENIED
+    assert bench.ap.status.mode_name != "GUIDED"
+    assert _ack(bench, M.MAV_CMD_DO_SET_MODE, 1, 4) == M.MAV_RESULT_ACCEPTED
+
+
+def test_change_speed_takes_no_change_and_default_and_refuses_climb_rates(bench):
+    nav = bench.ap.navigator
+    assert _ack(bench, M.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0, -1) == M.MAV_RESULT_ACCEPTED
+    assert nav._speed == 3.0
+    assert _ack(bench, M.MAV_CMD_DO_CHANGE_SPEED, 1, -1, -1) == M.MAV_RESULT_ACCEPTED  # no change
+    assert nav._speed == 3.0
+    assert _ack(bench, M.MAV_CMD_DO_CHANGE_SPEED, 1, -2, -1) == M.MAV_RESULT_ACCEPTED  # default
+    assert math.isnan(nav._speed)
+    assert _ack(bench, M.MAV_CMD_DO_CHANGE_SPEED, 2, 0.5, -1) == M.MAV_RESULT_UNSUPPORTED  # a climb rate
+    assert math.isnan(nav._speed)

@@ -27,7 +27,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavpilot.commander.modes import ModeTable
 from mavpilot.commander.status import GcsLinkStatus
-from mavpilot.mavlink.commands import CommandDenied, CommandService, global_position
+from mavpilot.mavlink.commands import CommandDenied, CommandService, global_position, value_or
 from mavpilot.mavlink.ftp import FtpService
 from mavpilot.mavlink.gcs_telemetry import Telemetry
 from mavpilot.mavlink.mission_service import MissionService, mission_item_reached_msg
@@ -44,8 +44,28 @@ ACCEPTED, DENIED, UNSUPPORTED, FAILED = (_M.MAV_RESULT_ACCEPTED, _M.MAV_RESULT_D
 IN_PROGRESS = _M.MAV_RESULT_IN_PROGRESS
 #: PREFLIGHT_CALIBRATION param5 -> the autopilot's accel calibration kind (4 simple, 2 board level).
 _ACCEL_CAL_KINDS = {4.0: "simple", 2.0: "level"}
-_POS_IGNORE, _VEL_IGNORE = 0b111, 0b111 << 3
 _YAW_IGNORE, _YAW_RATE_IGNORE = 1 << 10, 1 << 11
+
+
+def _ignored(bits: int) -> np.ndarray:
+    """x, y, z ignore flags from the low three bits of a POSITION_TARGET_TYPEMASK (shifted)."""
+    return np.array((bits & 1, bits & 2, bits & 4), bool)
+
+
+def _masked(values, bits: int) -> np.ndarray:
+    """The three components as floats, NaN where ignored by ``bits`` or not finite."""
+    v = np.array(values, float)
+    v[_ignored(bits) | ~np.isfinite(v)] = np.nan
+    return v
+
+
+def _yaw_rotated(v: np.ndarray, c: float, s: float) -> np.ndarray:
+    """Body-frame (x forward, y right) vector to NED by a yaw with cosine c, sine s; a NaN
+    horizontal component counts as 0, and the pair is NaN only when both are."""
+    x, y = (0.0 if math.isnan(a) else a for a in v[:2])
+    if np.all(np.isnan(v[:2])):
+        return np.array((math.nan, math.nan, v[2]))
+    return np.array((c * x - s * y, s * x + c * y, v[2]))
 _MAX_BYTES_PER_LINK = 16384  # per tick: bounds the work a flood can cause
 
 
@@ -174,11 +194,13 @@ class GcsInterface:
     def _cmd_arm(self, req):
         if req.p1 not in (0.0, 1.0):
             raise CommandDenied(f"ARM_DISARM param1 must be 0 or 1, got {req.p1:g}")
-        return self.ap.arm(req.p1 == 1.0, force=int(req.p2) == 21196)
+        return self.ap.arm(req.p1 == 1.0, force=value_or(req, 2, 0.0) == 21196)  # NaN: not forced
 
     def _cmd_set_mode(self, req):
-        if not int(req.p1) & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        if not int(value_or(req, 1, 0.0)) & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             raise CommandDenied("DO_SET_MODE needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED in param1")
+        if not (math.isfinite(req.p2) and req.p2 == round(req.p2) and req.p2 >= 0):
+            raise CommandDenied(f"DO_SET_MODE param2 {req.p2:g} is not a mode number")
         return self.ap.set_mode(int(req.p2))
 
     def _cmd_takeoff(self, req):
@@ -214,7 +236,7 @@ class GcsInterface:
         else:
             ned[2] = self.ap.state.pos_ned_m[2] if self.ap.state is not None else 0.0
         if self.ap.status is None or self.ap.status.mode_name != "GUIDED":
-            if not int(req.p2) & _M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
+            if not int(value_or(req, 2, 0.0)) & _M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
                 return DENIED, "DO_REPOSITION outside GUIDED without the change-mode flag"
             result = self._mode("GUIDED")
             if result[0] != ACCEPTED:
@@ -222,9 +244,20 @@ class GcsInterface:
         return self._result(self.ap.reposition(ned))
 
     def _cmd_change_speed(self, req):
-        if not (math.isfinite(req.p2) and req.p2 > 0):
-            raise CommandDenied(f"DO_CHANGE_SPEED speed must be > 0 m/s, got {req.p2:g}")
-        return self._result(self.ap.change_speed(req.p2))
+        # common.xml: param1 speed type (0 airspeed, 1 ground speed, 2 climb, 3 descent);
+        # param2 speed, -1 no change, -2 back to the default. Climb and descent rates are
+        # the NAV_ parameters' job here: refused, not applied as a horizontal speed.
+        kind = value_or(req, 1, 0.0 if self.ap.kind == "fixed_wing" else 1.0)
+        if kind not in (0.0, 1.0):
+            return UNSUPPORTED, f"DO_CHANGE_SPEED speed type {kind:g}: only air (0) and ground (1) speed"
+        speed = req.p2
+        if speed == -1.0 or math.isnan(speed):
+            return ACCEPTED, ""
+        if speed == -2.0:
+            return self._result(self.ap.change_speed(0.0))  # 0: the default speed
+        if not (math.isfinite(speed) and speed > 0):
+            raise CommandDenied(f"DO_CHANGE_SPEED speed must be > 0 m/s, -1 or -2, got {speed:g}")
+        return self._result(self.ap.change_speed(speed))
 
     def _cmd_mission_start(self, req):
         if len(self.ap.mission) == 0:
@@ -276,14 +309,11 @@ class GcsInterface:
         return _M.MAV_MISSION_ACCEPTED if ok else _M.MAV_MISSION_ERROR
 
     def _apply_target(self, pos, vel, mask: int, yaw: float, yaw_rate: float) -> None:
-        pos = None if mask & _POS_IGNORE == _POS_IGNORE else pos
-        vel = None if mask & _VEL_IGNORE == _VEL_IGNORE else vel
+        """Hand an NED target to the navigator; NaN components (ignored or not finite) are not commanded."""
         yaw = math.nan if mask & _YAW_IGNORE else yaw
         yaw_rate = math.nan if mask & _YAW_RATE_IGNORE else yaw_rate
-        if pos is not None and not np.all(np.isfinite(pos)):
-            pos = None
-        if vel is not None and not np.all(np.isfinite(vel)):
-            vel = None
+        pos = None if not np.any(np.isfinite(pos)) else pos
+        vel = None if not np.any(np.isfinite(vel)) else vel
         ok, reason = self.ap.guided_target(pos, vel, yaw, yaw_rate)
         if not ok:
             self.setpoints_ignored += 1
@@ -291,24 +321,22 @@ class GcsInterface:
     def _on_target_local(self, msg, src) -> None:
         if msg.target_system not in (0, self.sysid) or not self._guided_ok():
             return
-        pos = np.array((msg.x, msg.y, msg.z), float)
-        vel = np.array((msg.vx, msg.vy, msg.vz), float)
-        if not (np.all(np.isfinite(pos)) or msg.type_mask & _POS_IGNORE == _POS_IGNORE):
-            pos[:] = np.nan  # non-finite components: no position target (rotating them would warn)
-        if not np.all(np.isfinite(vel)):
-            vel[:] = np.nan
+        mask = msg.type_mask
+        # Per axis (common.xml POSITION_TARGET_TYPEMASK): an ignored or non-finite component
+        # is not commanded (NaN); in the body frames the other horizontal one is still rotated.
+        pos = _masked((msg.x, msg.y, msg.z), mask)
+        vel = _masked((msg.vx, msg.vy, msg.vz), mask >> 3)
         frame = msg.coordinate_frame
         state = self.ap.state
         if frame in (_M.MAV_FRAME_BODY_NED, _M.MAV_FRAME_BODY_OFFSET_NED, _M.MAV_FRAME_LOCAL_OFFSET_NED):
             c, s = math.cos(state.euler_rad[2]), math.sin(state.euler_rad[2])
             if frame != _M.MAV_FRAME_LOCAL_OFFSET_NED:  # body frames: rotate by yaw
-                pos = np.array((c * pos[0] - s * pos[1], s * pos[0] + c * pos[1], pos[2]))
-                vel = np.array((c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], vel[2]))
-            pos = pos + state.pos_ned_m
+                pos, vel = _yaw_rotated(pos, c, s), _yaw_rotated(vel, c, s)
+            pos = pos + state.pos_ned_m  # offsets from here (ArduCopter reads BODY_NED so too)
         elif frame != _M.MAV_FRAME_LOCAL_NED:
             self.setpoints_ignored += 1
             return
-        self._apply_target(pos, vel, msg.type_mask, msg.yaw, msg.yaw_rate)
+        self._apply_target(pos, vel, mask, msg.yaw, msg.yaw_rate)
 
     def _on_target_global(self, msg, src) -> None:
         if msg.target_system not in (0, self.sysid) or not self._guided_ok():
@@ -325,8 +353,10 @@ class GcsInterface:
             return
         pos = lla_to_ned(lat, lon, 0.0, self.ap.home)
         pos[2] = (self.ap.home.alt_m - msg.alt) if frame in GLOBAL_FRAMES else -msg.alt
-        vel = np.array((msg.vx, msg.vy, msg.vz), float)
-        self._apply_target(pos, vel, msg.type_mask, msg.yaw, msg.yaw_rate)
+        mask = msg.type_mask
+        pos = np.where(_ignored(mask), np.nan, pos)
+        vel = _masked((msg.vx, msg.vy, msg.vz), mask >> 3)
+        self._apply_target(pos, vel, mask, msg.yaw, msg.yaw_rate)
 
     def _on_attitude_target(self, msg, src) -> None:
         if msg.target_system not in (0, self.sysid) or not self._guided_ok():
