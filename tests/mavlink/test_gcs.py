@@ -282,3 +282,17 @@ def test_change_speed_takes_no_change_and_default_and_refuses_climb_rates(bench)
     assert math.isnan(nav._speed)
     assert _ack(bench, M.MAV_CMD_DO_CHANGE_SPEED, 2, 0.5, -1) == M.MAV_RESULT_UNSUPPORTED  # a climb rate
     assert math.isnan(nav._speed)
+
+
+def test_mission_current_outside_auto_is_the_stored_current_item(bench):
+    from mavpilot.navigation import mission as ms
+
+    home = ms.MissionItem(0, ms.FRAME_GLOBAL, ms.NAV_WAYPOINT, x=int(bench.ap.home.lat_deg * 1e7),
+                          y=int(bench.ap.home.lon_deg * 1e7), z=bench.ap.home.alt_m)
+    wps = [ms.MissionItem(i, ms.FRAME_GLOBAL_RELATIVE_ALT_INT, ms.NAV_WAYPOINT, x=home.x + 100 * i, y=home.y, z=10.0)
+           for i in (1, 2, 3)]
+    bench.ap.mission.replace_all([home, *wps])
+    bench.ap.mission.set_current(3)
+    bench.run(0.2)
+    msg = bench.gcs.telemetry.mission_current()
+    assert (msg.seq, msg.total, msg.mission_mode) == (3, 3, 2)  # suspended: another mode flies
