@@ -393,6 +393,7 @@ def test_clear_all_mission_and_all_types(rig, mtype):
     upload(svc, rec, good_mission())
     svc.handle_MISSION_CLEAR_ALL(mv.MAVLink_mission_clear_all_message(1, 1, mtype), GCS)
     assert rec.acks()[-1] == mv.MAV_MISSION_ACCEPTED and len(svc.mission) == 0
+    assert rec.of("MISSION_ACK")[-1].mission_type == mtype  # answered for the type asked about
     assert svc.changed == [1, 1] and svc.mission_state == mv.MISSION_STATE_NO_MISSION
 
 

@@ -253,12 +253,12 @@ class MissionService:
         self._send(mavlink2.MAVLink_mission_request_int_message(
             up.src.sysid, up.src.compid, up.expected, MISSION), up.src)
 
-    def _commit(self, src: Any, items: list) -> None:
+    def _commit(self, src: Any, items: list, mission_type: int = MISSION) -> None:
         self._upload = None
         self.mission.replace_all(items)
         self._accepted = (src, len(items))
         self.mission_state = R.MISSION_STATE_NOT_STARTED if items else R.MISSION_STATE_NO_MISSION
-        self._ack(src, R.MAV_MISSION_ACCEPTED)
+        self._ack(src, R.MAV_MISSION_ACCEPTED, mission_type)  # the type asked about (ALL stays ALL)
         if self.on_mission_changed is not None:
             self.on_mission_changed()
 
@@ -303,7 +303,7 @@ class MissionService:
         elif mtype not in (MISSION, ALL):
             self._ack(src, R.MAV_MISSION_UNSUPPORTED, mtype)
         elif not self._busy_for(src):
-            self._commit(src, [])
+            self._commit(src, [], mtype)
 
     @_addressed
     def handle_MISSION_SET_CURRENT(self, msg: Any, src: Any) -> None:
