@@ -130,14 +130,30 @@ def test_duplicates_in_window_are_acked_again_without_re_executing(svc):
     assert calls == [0, 10_000_000]
 
 
-def test_duplicate_keeps_first_result_even_if_state_changed(svc):
+def test_a_refused_request_is_tried_again_when_repeated(svc):
+    # e.g. ARM denied while the pre-arm checks still fail, repeated a moment later when they pass
     s, rec, clock = svc
     results = iter([C.DENIED, C.ACCEPTED])
     s.register(400, lambda req: next(results))
     s.handle_COMMAND_LONG(long(400, 1), GCS)
     clock.t_us = 400_000
     s.handle_COMMAND_LONG(long(400, 1), GCS)
-    assert [m.result for m, _ in rec.of("COMMAND_ACK")] == [C.DENIED, C.DENIED]
+    assert [m.result for m, _ in rec.of("COMMAND_ACK")] == [C.DENIED, C.ACCEPTED]
+
+
+def test_an_accepted_request_repeated_after_forget_duplicates_runs_again(svc):
+    # GcsInterface forgets on a mode or arming change: DO_SET_MODE GUIDED, another way to
+    # LOITER, DO_SET_MODE GUIDED again at once must switch again.
+    s, rec, clock = svc
+    calls = []
+    s.register(176, lambda req: (calls.append(req.t_us), C.ACCEPTED)[1])
+    s.handle_COMMAND_LONG(long(176, 1, 4), GCS)
+    clock.t_us = 100_000
+    s.handle_COMMAND_LONG(long(176, 1, 4), GCS)  # a retransmission: not run again
+    s.forget_duplicates()
+    clock.t_us = 200_000
+    s.handle_COMMAND_LONG(long(176, 1, 4), GCS)
+    assert calls == [0, 200_000]
 
 
 def test_higher_confirmation_is_a_retransmission_even_after_the_window(svc):

@@ -296,3 +296,16 @@ def test_mission_current_outside_auto_is_the_stored_current_item(bench):
     bench.run(0.2)
     msg = bench.gcs.telemetry.mission_current()
     assert (msg.seq, msg.total, msg.mission_mode) == (3, 3, 2)  # suspended: another mode flies
+
+
+def test_a_mode_command_repeated_after_another_mode_change_switches_again(bench):
+    from mavpilot.commander.modes import ModeTable
+
+    modes = ModeTable("helicopter")
+    assert _ack(bench, M.MAV_CMD_DO_SET_MODE, 1, modes.number("GUIDED")) == M.MAV_RESULT_ACCEPTED
+    assert bench.ap.set_mode(modes.number("LOITER"))[0] == M.MAV_RESULT_ACCEPTED  # e.g. SET_MODE, a failsafe
+    bench.run(0.2)
+    assert bench.ap.status.mode_name == "LOITER"
+    assert _ack(bench, M.MAV_CMD_DO_SET_MODE, 1, modes.number("GUIDED")) == M.MAV_RESULT_ACCEPTED
+    bench.run(0.2)
+    assert bench.ap.status.mode_name == "GUIDED"  # run again, not answered from the duplicate cache

@@ -17,7 +17,10 @@ Duplicates: MAVSDK resends an unacknowledged command 3 times at 0.5 s
 not executed again when it comes within ``dup_window_us`` of simulation
 time, or when its COMMAND_LONG ``confirmation`` counter is higher than the
 one already seen (a retransmission; this also covers a sped-up SITL, where
-0.5 s of wall time is many seconds of simulation time).
+0.5 s of wall time is many seconds of simulation time). Only accepted (or in
+progress) requests are remembered, and :meth:`CommandService.forget_duplicates`
+forgets them when the vehicle's mode or arming changes: a repeat after a
+refusal or a state change is a new request.
 
 NaN parameters mean "unchanged / use the default" (common.xml); which
 parameters of each command must be finite is in :data:`COMMANDS`.
@@ -317,13 +320,20 @@ class CommandService:
             self.ack(req, seen.result)
             return
         result, reason = self._execute(req)
-        self._seen[who] = _Seen(key, result, reason, req.t_us, req.confirmation)
-        self._seen.move_to_end(who)
-        while len(self._seen) > _MAX_CACHE:
-            self._seen.popitem(last=False)
+        if result in (ACCEPTED, IN_PROGRESS):
+            self._seen[who] = _Seen(key, result, reason, req.t_us, req.confirmation)
+            self._seen.move_to_end(who)
+            while len(self._seen) > _MAX_CACHE:
+                self._seen.popitem(last=False)
+        else:  # a refusal is not remembered: a repeat is tried again (the state may allow it now)
+            self._seen.pop(who, None)
         self.ack(req, result)
         if reason and result not in (ACCEPTED, IN_PROGRESS) and self._text is not None:
             self._text.send(WARNING, reason, to=src)
+
+    def forget_duplicates(self) -> None:
+        """Treat the next request of every command as new (the vehicle's state changed)."""
+        self._seen.clear()
 
     def _execute(self, req: CommandRequest) -> tuple[int, str]:
         entry = self._handlers.get(req.command)

@@ -148,6 +148,9 @@ class GcsInterface:
             if key != self._last_announce:
                 if self._last_announce is not None:
                     self.router.send(self.telemetry.heartbeat())
+                    # A command repeated after the mode or arming changed is a new request,
+                    # not a retransmission of the one that led here.
+                    self.commands.forget_duplicates()
                 self._last_announce = key
         if self.ap.nav is not None:
             self.missions.mission_state = self.ap.nav.mission_state
