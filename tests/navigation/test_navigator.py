@@ -249,6 +249,49 @@ def test_attitude_target_in_stabilize_times_out_to_level():
     assert not r.nav.set_attitude_target(AttitudeSetpoint(0, math.nan, 0))[0]
 
 
+def test_guided_attitude_target_flies_on_the_attitude_loops_then_times_out_to_a_hold():
+    # GIVEN a hovering heli in GUIDED, WHEN a SET_ATTITUDE_TARGET-like target arrives
+    r = Rig().airborne()
+    sp = AttitudeSetpoint(r.t_us, math.radians(10), 0.0, 0.3, thrust=0.75)
+    assert r.nav.set_attitude_target(sp) == (True, "")
+    r.run(0.3)
+    # THEN the commander closes only the attitude loops (and the baro climb) and the law gets
+    # the attitude with its thrust as a climb rate: 0.75 = half NAV_CLIMB_M_S up
+    assert r.out.attitude_control and r.status.mode_name == "GUIDED"
+    cm = r.status.control_mode
+    assert cm.attitude and not cm.velocity and not cm.position and cm.altitude
+    att = r.out.attitude
+    assert (att.roll_rad, att.yaw_rad) == (math.radians(10), 0.3)
+    assert att.climb_rate_m_s == pytest.approx(0.5 * r.p["NAV_CLIMB_M_S"])
+    # WHEN no new target comes for NAV_GUID_TMO_S, THEN it holds position again
+    r.run(r.p["NAV_GUID_TMO_S"] + 0.5)
+    assert not r.out.attitude_control and r.status.control_mode.position
+    assert np.all(np.isfinite(r.out.trajectory.pos_ned_m))
+
+
+def test_a_guided_attitude_target_does_not_carry_into_alt_hold():
+    r = Rig().airborne()
+    r.nav.set_attitude_target(AttitudeSetpoint(r.t_us, math.radians(-10), 0.0))
+    r.run(0.5)
+    r.mode("ALT_HOLD")
+    r.run(0.5)
+    assert r.out.attitude.roll_rad == 0.0  # level: the GUIDED target was for GUIDED
+    z0 = r.sim.pos[2]
+    r.nav.set_attitude_target(AttitudeSetpoint(r.t_us, math.radians(5), 0.0, thrust=1.0))
+    r.run(2.0)
+    assert r.out.attitude.roll_rad == pytest.approx(math.radians(5))  # the ALT_HOLD stick
+    assert r.sim.pos[2] < z0 - 1.0  # full thrust stick: climbing at NAV_CLIMB_M_S
+
+
+def test_the_wing_refuses_attitude_targets_in_guided():
+    r = Rig("fixed_wing")
+    r.run(0.2).mode("GUIDED")
+    r.arm()
+    r.run(0.2)
+    ok, why = r.nav.set_attitude_target(AttitudeSetpoint(r.t_us, 0.1, 0.0))
+    assert not ok and "MANUAL" in why
+
+
 def test_wing_loiter_circles_at_the_loiter_radius():
     r = Rig("fixed_wing")
     r.run(0.2)

@@ -109,6 +109,7 @@ class Commander:
         self._has_flown = False
         self._landed_since_us: int | None = None
         self._gps_fallback = False
+        self._nav = st.NavStatus()  # the navigator's previous tick
         self._gps_good_since_us: int | None = None
         self._gps_announced = False
         self._gcs = GcsLinkMonitor()
@@ -195,6 +196,7 @@ class Commander:
         if not isinstance(state, VehicleState):
             raise TypeError(f"state must be a VehicleState, got {type(state).__name__}")
         nav = nav or st.NavStatus()
+        self._nav = nav
         self._t_us = int(t_us)
         self._state = state
         p = self.params
@@ -381,6 +383,12 @@ class Commander:
             nav = spec.gps_loss_nav or st.NavMode.ALT_HOLD
             if nav == st.NavMode.ALT_HOLD and not alt_ok:
                 nav = st.NavMode.ATTITUDE
+            cm = ControlMode(self._t_us, self.armed, True, False, False, alt_ok)
+        elif self._nav.attitude_control and spec.nav == st.NavMode.GUIDED:
+            # ArduCopter's guided angle control: the attitude loops fly the target, the
+            # collective holds the climb rate it asks (baro altitude).
+            nav = spec.nav
+            alt_ok = state.altitude_valid and math.isfinite(float(state.pos_ned_m[2]))
             cm = ControlMode(self._t_us, self.armed, True, False, False, alt_ok)
         else:
             nav = spec.nav

@@ -113,6 +113,7 @@ class NavStatus:
     landed: bool = False      # touchdown detected by a landing behaviour
     landing: bool = False     # a landing descent is in progress
     taking_off: bool = False  # a takeoff climb is in progress
+    attitude_control: bool = False  # GUIDED flies a SET_ATTITUDE_TARGET: attitude loops only
 
 
 @dataclass(frozen=True, slots=True)

@@ -7,8 +7,11 @@ requests, and sends telemetry on each link's own schedule. Everything runs
 from :meth:`GcsInterface.tick`, called once per control tick with the
 simulation time; nothing here blocks or reads a wall clock.
 
-Setpoints (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET) are applied only
-in GUIDED, as ArduPilot does; elsewhere they are ignored (counted).
+Position and velocity setpoints (SET_POSITION_TARGET_*) are applied only in
+GUIDED, as ArduPilot does; SET_ATTITUDE_TARGET in the helicopter's GUIDED
+(ArduCopter's guided angle control) and, as the stick this SITL has no RC
+for, in its STABILIZE and ALT_HOLD and the wing's MANUAL. Elsewhere they are
+ignored (counted).
 
 MAV_CMD_PREFLIGHT_CALIBRATION: param5 4 (simple accel) and 2 (board level)
 start the autopilot's accelerometer calibration, ACKed IN_PROGRESS; when
@@ -45,6 +48,9 @@ IN_PROGRESS = _M.MAV_RESULT_IN_PROGRESS
 #: PREFLIGHT_CALIBRATION param5 -> the autopilot's accel calibration kind (4 simple, 2 board level).
 _ACCEL_CAL_KINDS = {4.0: "simple", 2.0: "level"}
 _YAW_IGNORE, _YAW_RATE_IGNORE = 1 << 10, 1 << 11
+#: Modes that take SET_ATTITUDE_TARGET (see Navigator.set_attitude_target).
+_ATTITUDE_TARGET_MODES = {"helicopter": frozenset({"GUIDED", "STABILIZE", "ALT_HOLD"}),
+                          "fixed_wing": frozenset({"MANUAL"})}
 
 
 def _ignored(bits: int) -> np.ndarray:
@@ -362,7 +368,12 @@ class GcsInterface:
         self._apply_target(pos, vel, mask, msg.yaw, msg.yaw_rate)
 
     def _on_attitude_target(self, msg, src) -> None:
-        if msg.target_system not in (0, self.sysid) or not self._guided_ok():
+        # GUIDED (the helicopter's guided angle control) and the modes it is the stick of.
+        st = self.ap.status
+        if msg.target_system not in (0, self.sysid):
+            return
+        if st is None or st.mode_name not in _ATTITUDE_TARGET_MODES[self.ap.kind]:
+            self.setpoints_ignored += 1
             return
         if msg.type_mask & 128:  # attitude ignored: rates-only targets are not supported
             self.setpoints_ignored += 1
@@ -375,4 +386,6 @@ class GcsInterface:
         pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
         yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         thrust = math.nan if msg.type_mask & 64 else float(msg.thrust)
-        self.ap.attitude_target(AttitudeSetpoint(self._now_us(), roll, pitch, yaw, thrust=thrust))
+        ok, _ = self.ap.attitude_target(AttitudeSetpoint(self._now_us(), roll, pitch, yaw, thrust=thrust))
+        if not ok:
+            self.setpoints_ignored += 1

@@ -43,6 +43,11 @@ from mavpilot.topics import NAN3, AttitudeSetpoint, TrajectorySetpoint, VehicleS
 _MAX_DT_S = 0.5
 
 
+def _thrust_to_climb(thrust: float, climb_max_m_s: float) -> float:
+    """A throttle-stick thrust in 0..1 as an up rate (m/s): 0.5 holds, 0 / 1 sink / climb at the max."""
+    return (2.0 * min(max(thrust, 0.0), 1.0) - 1.0) * climb_max_m_s
+
+
 @dataclass(frozen=True, slots=True)
 class NavOutput:
     """Navigator output for one tick.
@@ -66,11 +71,12 @@ class NavOutput:
     taking_off: bool
     takeoff_complete: bool
     mode_request: int | None = None
+    attitude_control: bool = False
 
     @property
     def status(self) -> NavStatus:
         """The part the commander reads next tick."""
-        return NavStatus(self.landed, self.landing, self.taking_off)
+        return NavStatus(self.landed, self.landing, self.taking_off, self.attitude_control)
 
 
 class Navigator:
@@ -104,7 +110,7 @@ class Navigator:
         self._land_pt: np.ndarray | None = None
         self._att: AttitudeSetpoint | None = None
         self._att_us = 0
-        self._g_kind = "hold"  # hold | goto | direct | takeoff
+        self._g_kind = "hold"  # hold | goto | direct | takeoff | attitude
         self._g_pos = NAN3
         self._g_vel = NAN3
         self._g_yaw_rate = math.nan
@@ -162,12 +168,19 @@ class Navigator:
         return self.set_guided_target(pos, None, math.nan, math.nan, t_us)
 
     def set_attitude_target(self, sp: AttitudeSetpoint) -> tuple[bool, str]:
-        """SET_ATTITUDE_TARGET; used in attitude modes (STABILIZE, ALT_HOLD, FBWA...)."""
+        """SET_ATTITUDE_TARGET: the stick of the attitude modes (helicopter STABILIZE and
+        ALT_HOLD, wing MANUAL), and in the helicopter's GUIDED ArduCopter's guided angle
+        control (``thrust`` 0.5 holds the altitude, 0 / 1 sink / climb at NAV_CLIMB_M_S)
+        until NAV_GUID_TMO_S passes without a new target; then it holds position."""
         vals = (sp.roll_rad, sp.pitch_rad)
         if not all(math.isfinite(v) for v in vals):
             return False, "attitude target roll/pitch must be finite"
         if abs(sp.roll_rad) > math.pi / 2 or abs(sp.pitch_rad) > math.pi / 2:
             return False, "attitude target beyond +/-90 deg"
+        if self._nav == NavMode.GUIDED:
+            if not self.heli:
+                return False, "the wing takes attitude targets in MANUAL only"
+            self._g_kind = "attitude"
         self._att, self._att_us = sp, sp.timestamp_us
         return True, ""
 
@@ -229,6 +242,7 @@ class Navigator:
                             f"{type(state).__name__} and {type(status).__name__}")
         dt = 0.0 if self._t_us is None else (int(t_us) - self._t_us) * 1e-6
         dt = min(max(dt, 0.0), _MAX_DT_S)  # time jumps must not fling the reference
+        last_tick_us = self._t_us
         self._t_us = int(t_us)
         self._status, self._state = status, state
         pos_ok = status.control_mode.position and bool(np.all(np.isfinite(state.pos_ned_m)))
@@ -245,6 +259,8 @@ class Navigator:
         if entered:
             self._leave_mission_if(status)
             self._armed, self._entry, self._mode = True, status.mode_entry_count, status.custom_mode
+            if self._att is not None and last_tick_us is not None and self._att_us < last_tick_us:
+                self._att = None  # sent for the previous mode: it does not carry over
             self._enter(t_us, state, status)
         if entered or status.nav_mode != self._nav:
             self._nav = status.nav_mode
@@ -318,14 +334,21 @@ class Navigator:
             return TrajectorySetpoint(t_us), self._attitude_sp(t_us)
         if nav in (NavMode.ALT_HOLD, NavMode.HEADING_ALT):
             att = self._attitude_sp(t_us)
-            if math.isfinite(att.climb_rate_m_s):
-                self._alt_down -= att.climb_rate_m_s * dt
+            climb = att.climb_rate_m_s
+            if not math.isfinite(climb) and math.isfinite(att.thrust) and self.heli:
+                climb = _thrust_to_climb(att.thrust, self.p["NAV_CLIMB_M_S"])  # the ALT_HOLD stick
+            if math.isfinite(climb):
+                self._alt_down -= climb * dt
             if self.heli:
                 sp = TrajectorySetpoint(t_us, np.array([math.nan, math.nan, self._alt_down]),
                                         np.array([math.nan, math.nan, 0.0]), self._heading)
                 return sp, AttitudeSetpoint(t_us, att.roll_rad, att.pitch_rad, self._heading,
                                             climb_rate_m_s=0.0)
             return self.f.heading_alt(t_us, self._heading, self._alt_down), AttitudeSetpoint(t_us)
+        if nav == NavMode.GUIDED and self._g_kind == "attitude":  # closes no position loop
+            sp = self._guided(t_us, dt, state)  # (or, timed out, becomes a hold)
+            if self._g_kind == "attitude":
+                return sp, self._guided_attitude(t_us)
         if not pos_ok and nav != NavMode.LAND:
             return self.f.heading_alt(t_us, self._heading, self._alt_down) if not self.heli else \
                 TrajectorySetpoint(t_us, np.array([math.nan, math.nan, self._alt_down])), AttitudeSetpoint(t_us)
@@ -346,8 +369,22 @@ class Navigator:
             return self.climber.step(t_us, dt, state), AttitudeSetpoint(t_us)
         return self.exec.step(t_us, dt, state, pos_ok)
 
+    def _guided_attitude(self, t_us: int) -> AttitudeSetpoint:
+        """The guided attitude target, its thrust as a climb rate (0.5: hold the altitude)."""
+        a = self._att
+        climb = _thrust_to_climb(a.thrust, self.p["NAV_CLIMB_M_S"]) if math.isfinite(a.thrust) else 0.0
+        return AttitudeSetpoint(t_us, a.roll_rad, a.pitch_rad, a.yaw_rad, a.yaw_rate_rad_s,
+                                climb_rate_m_s=climb)
+
     def _guided(self, t_us: int, dt: float, state: VehicleState) -> TrajectorySetpoint:
         kind = self._g_kind
+        if kind == "attitude":
+            if self._att is not None and (t_us - self._att_us) * 1e-6 <= self.p["NAV_GUID_TMO_S"]:
+                return TrajectorySetpoint(t_us)  # the attitude loops fly it (NavOutput.attitude_control)
+            # No new target: stop and hold here, as a velocity target's timeout does.
+            self._g_kind, self._hold_pt = "hold", self.f.stop_point(state)
+            self.f.reset(state)
+            kind = "hold"
         timed_out = (t_us - self._g_us) * 1e-6 > self.p["NAV_GUID_TMO_S"]
         if kind == "takeoff":
             sp = self.climber.step(t_us, dt, state)
@@ -396,4 +433,5 @@ class Navigator:
             trajectory=sp, attitude=att, mission_seq=self.exec.seq,
             mission_state=self.exec.mission_state(), reached=tuple(self.exec.reached) if mission else (),
             landed=bool(landed), landing=bool(landing and not landed), taking_off=taking_off,
-            takeoff_complete=done, mode_request=mode_req)
+            takeoff_complete=done, mode_request=mode_req,
+            attitude_control=bool(nav == NavMode.GUIDED and self._g_kind == "attitude"))
