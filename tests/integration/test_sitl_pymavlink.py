@@ -71,6 +71,23 @@ def test_heli_guided_takeoff_targets_params_mission_land(sitl_factory):
     n, e, alt = truth(m)
     assert math.dist((n, e, alt), (15.0, 0.0, 10.0)) < 1.5, (n, e, alt)
 
+    # Attitude target (GUIDED angle control): a streamed 6 deg of roll is flown at about the
+    # same altitude; once NAV_GUID_TMO_S (3 s) passes without one, it brakes and holds.
+    q = (math.cos(math.radians(3)), math.sin(math.radians(3)), 0.0, 0.0)
+    rolls = []
+    for _ in range(10):  # SIM_STATE at 5 Hz: 2 s of sim time
+        m.mav.set_attitude_target_send(0, m.target_system, m.target_component, 0b111, q, 0, 0, 0, 0.5)
+        rolls.append(math.degrees(ex.recv(m, ("SIM_STATE",), 10).roll))
+    assert min(rolls[-4:]) > 4.5, rolls
+    _, e_rolled, alt = truth(m)
+    assert e_rolled > 1.0 and abs(alt - 10.0) < 1.5, (e_rolled, alt)  # rolled right: went east
+    for _ in range(100):  # 20 s
+        ex.recv(m, ("SIM_STATE",), 10)
+    (n0, e0, _), _ = truth(m), [ex.recv(m, ("SIM_STATE",), 10) for _ in range(9)]
+    n1, e1, alt = truth(m)
+    assert math.hypot(n1 - n0, e1 - e0) < 0.3 and abs(alt - 10.0) < 2.0, (n0, e0, n1, e1, alt)
+    ex.goto_local(m, 15.0, 0.0, 10.0)  # back to where the mission below starts
+
     # Mission: upload, read back, fly it in AUTO.
     ex.fly_mission(m, side_m=20.0, alt_m=12.0)
     m.waypoint_request_list_send()

@@ -43,9 +43,16 @@ from mavpilot.topics import NAN3, AttitudeSetpoint, TrajectorySetpoint, VehicleS
 _MAX_DT_S = 0.5
 
 
+_THRUST_DEADBAND = 0.05  # around mid-stick, like ArduCopter's THR_DZ: hold the altitude
+
+
 def _thrust_to_climb(thrust: float, climb_max_m_s: float) -> float:
-    """A throttle-stick thrust in 0..1 as an up rate (m/s): 0.5 holds, 0 / 1 sink / climb at the max."""
-    return (2.0 * min(max(thrust, 0.0), 1.0) - 1.0) * climb_max_m_s
+    """A throttle-stick thrust in 0..1 as an up rate (m/s): 0 / 1 sink / climb at the max;
+    NaN (hold the altitude) within the deadband around 0.5."""
+    stick = 2.0 * min(max(thrust, 0.0), 1.0) - 1.0
+    if abs(stick) <= 2.0 * _THRUST_DEADBAND:
+        return math.nan
+    return stick * climb_max_m_s
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,7 +177,7 @@ class Navigator:
     def set_attitude_target(self, sp: AttitudeSetpoint) -> tuple[bool, str]:
         """SET_ATTITUDE_TARGET: the stick of the attitude modes (helicopter STABILIZE and
         ALT_HOLD, wing MANUAL), and in the helicopter's GUIDED ArduCopter's guided angle
-        control (``thrust`` 0.5 holds the altitude, 0 / 1 sink / climb at NAV_CLIMB_M_S)
+        control (``thrust`` about 0.5 holds the altitude, 0 / 1 sink / climb at NAV_CLIMB_M_S)
         until NAV_GUID_TMO_S passes without a new target; then it holds position."""
         vals = (sp.roll_rad, sp.pitch_rad)
         if not all(math.isfinite(v) for v in vals):
@@ -370,9 +377,9 @@ class Navigator:
         return self.exec.step(t_us, dt, state, pos_ok)
 
     def _guided_attitude(self, t_us: int) -> AttitudeSetpoint:
-        """The guided attitude target, its thrust as a climb rate (0.5: hold the altitude)."""
+        """The guided attitude target, its thrust as a climb rate (about 0.5 or NaN: hold the altitude)."""
         a = self._att
-        climb = _thrust_to_climb(a.thrust, self.p["NAV_CLIMB_M_S"]) if math.isfinite(a.thrust) else 0.0
+        climb = _thrust_to_climb(a.thrust, self.p["NAV_CLIMB_M_S"]) if math.isfinite(a.thrust) else math.nan
         return AttitudeSetpoint(t_us, a.roll_rad, a.pitch_rad, a.yaw_rad, a.yaw_rate_rad_s,
                                 climb_rate_m_s=climb)
 
