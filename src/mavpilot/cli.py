@@ -17,6 +17,24 @@ class CliError(Exception):
     """A user-facing error: bad option value, unknown vehicle, unreadable file."""
 
 
+def _int_range(lo: int, hi: int | None = None):
+    """argparse type: an integer in lo..hi (hi None: no upper bound), named in the error."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < lo or (hi is not None and value > hi):
+            raise argparse.ArgumentTypeError(
+                f"{value} is outside {lo}..{hi}" if hi is not None else f"{value} is below {lo}")
+        return value
+    return parse
+
+
+_SYSID = _int_range(1, 255)  # MAVLink system ids (0 is broadcast)
+_INSTANCE = _int_range(0, 1000)  # keeps 4560 + N and 5760 + 10 N valid ports
+
+
 def _handler(target: str):
     def run(args: argparse.Namespace) -> int:
         module, func = target.split(":")
@@ -68,8 +86,8 @@ def _add_sitl(sub) -> None:
     p.add_argument("--vehicle", default="heli", help="heli, elevon, or a vehicle .toml path")
     p.add_argument("--law", default=None, help="heli: cascaded | lqg; elevon: designed | field")
     p.add_argument("--speedup", type=float, default=1.0, help="times real time; 0 = as fast as possible")
-    p.add_argument("--instance", type=int, default=0, help="instance number N (port offsets)")
-    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (one vehicle; a team uses 1..N)")
+    p.add_argument("--instance", type=_INSTANCE, default=0, help="instance number N (port offsets), 0..1000")
+    p.add_argument("--sysid", type=_SYSID, default=1, help="MAVLink system id 1..255 (one vehicle; a team uses 1..N)")
     p.add_argument("--count", type=int, default=1, metavar="N",
                    help="fly N vehicles of --vehicle, in a line east of home --spacing m apart")
     p.add_argument("--team", default=None, metavar="FILE",
@@ -128,7 +146,7 @@ def _add_autopilot(sub) -> None:
                    help="ground-station link; repeat for several (udpout:H:P, udpin:H:P, tcp:H:P, tcpin:H:P, serial:DEV:BAUD)")
     p.add_argument("--serial", default=None, metavar="DEVICE", help="ground-station/telemetry radio on a serial device")
     p.add_argument("--baud", type=int, default=57600, help="baud rate for --serial")
-    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
+    p.add_argument("--sysid", type=_SYSID, default=1, help="MAVLink system id, 1..255")
     p.add_argument("--home", default=None, metavar="LAT,LON,ALT",
                    help="home / estimator origin; a southern latitude as --home=-35.36,149.17,584")
     p.add_argument("--params", default=None, metavar="FILE", help="parameter file to load at start")
@@ -201,4 +219,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m mavpilot.cli`` (how the launcher starts its children): run the imported
+    # module's main, so the CliError other modules raise is the class it catches.
+    from mavpilot.cli import main as _main
+
+    sys.exit(_main())

@@ -151,7 +151,10 @@ class ParamStore:
         """
         pending: list[tuple[str, float]] = []
         ignored: list[str] = []
-        text = Path(path).read_text()
+        try:
+            text = Path(path).read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParamError(f"cannot read parameter file {path}: {getattr(exc, 'strerror', None) or exc}") from None
         for lineno, raw in enumerate(text.splitlines(), 1):
             line = raw.split("#", 1)[0].strip()
             if not line:
