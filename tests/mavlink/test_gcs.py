@@ -309,3 +309,17 @@ def test_a_mode_command_repeated_after_another_mode_change_switches_again(bench)
     assert _ack(bench, M.MAV_CMD_DO_SET_MODE, 1, modes.number("GUIDED")) == M.MAV_RESULT_ACCEPTED
     bench.run(0.2)
     assert bench.ap.status.mode_name == "GUIDED"  # run again, not answered from the duplicate cache
+
+
+def test_a_refused_arm_says_each_reason_once():
+    b = Bench()
+    try:
+        b.ap.params.set("ARM_TILT_DEG", 1.0)  # the seeded accel bias reads as ~2.7 deg of roll
+        b.run(0.3)
+        assert _ack(b, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
+        b._drain(0.2)
+        texts = b.texts()
+        assert texts and all(t.startswith("PreArm: ") for t in texts), texts
+        assert len(texts) == len(set(texts))
+    finally:
+        b.close()

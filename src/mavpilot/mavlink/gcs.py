@@ -203,7 +203,8 @@ class GcsInterface:
     def _cmd_arm(self, req):
         if req.p1 not in (0.0, 1.0):
             raise CommandDenied(f"ARM_DISARM param1 must be 0 or 1, got {req.p1:g}")
-        return self.ap.arm(req.p1 == 1.0, force=value_or(req, 2, 0.0) == 21196)  # NaN: not forced
+        result, _ = self.ap.arm(req.p1 == 1.0, force=value_or(req, 2, 0.0) == 21196)  # NaN: not forced
+        return result, ""  # a refusal's reasons went out already ("PreArm: ...", "disarm refused ...")
 
     def _cmd_set_mode(self, req):
         if not int(value_or(req, 1, 0.0)) & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
