@@ -90,3 +90,40 @@ def test_heli_rtl_climbs_returns_loiters_then_lands_at_home():
     assert phases == [Returner.CLIMB, Returner.RETURN, Returner.LOITER, Returner.LAND]
     assert rtl.done and lander.landed
     assert np.hypot(pos[0], pos[1]) < p["NAV_WP_RAD_M"]
+
+
+def _wing():
+    p = ParamStore()
+    nav = Navigator("fixed_wing", p, Mission(), HOME)
+    return p, nav.f
+
+
+def _wing_at(t_us, alt_m, speed_m_s):
+    return VehicleState(t_us, np.zeros(3), np.zeros(3), np.array([speed_m_s, 0.0, 0.0]),
+                        np.array([100.0, 0.0, -alt_m]), airspeed_m_s=speed_m_s)
+
+
+def test_wing_flying_low_and_level_is_not_a_touchdown():
+    # GIVEN a wing landing, flying level at 20 m/s half a metre above the ground
+    p, flyer = _wing()
+    lander = Lander(flyer, p, heli=False)
+    lander.start(_wing_at(0, 0.5, 20.7), np.zeros(3))
+    t_us = 0
+    for _ in range(int(5 * p["NAV_LDET_S"] * 10)):
+        t_us += 100_000
+        lander.step(t_us, 0.1, _wing_at(t_us, 0.5, 20.7), True)
+    # THEN no touchdown: it is low and level, but flying
+    assert not lander.landed
+
+
+def test_wing_touchdown_is_stopped_on_the_ground_for_the_detection_time():
+    p, flyer = _wing()
+    lander = Lander(flyer, p, heli=False)
+    lander.start(_wing_at(0, 0.3, 20.7), np.zeros(3))
+    t_us, steps = 0, 0
+    while not lander.landed and steps < 100:
+        t_us += 100_000
+        steps += 1
+        lander.step(t_us, 0.1, _wing_at(t_us, 0.3, 0.2), True)
+    assert lander.landed
+    assert steps * 0.1 == pytest.approx(p["NAV_LDET_S"], abs=0.11)

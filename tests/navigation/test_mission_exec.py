@@ -288,3 +288,49 @@ def test_do_set_mode_without_custom_flag_is_skipped_and_wing_can_start_systemid(
                       kind="fixed_wing")
     w.run(30)
     assert w.requests == [9] and w.status.mode_name == "SYSTEMID" and w.seqs() == [1, 2]
+
+
+PLANE_AUTO = 10  # ArduPlane's AUTO
+
+
+def test_wing_nav_land_touches_down_gently_then_the_commander_disarms():
+    """In-process flight (sitl World + Autopilot, ~1 s): NAV_LAND on home from 60 m over it."""
+    from mavpilot.autopilot import Autopilot
+    from mavpilot.models import load_vehicle
+    from sitl.world import World
+
+    vehicle = load_vehicle("elevon")
+    world = World(vehicle, start={"airborne": True, "alt_m": 60.0}, seed=1)
+    ap = Autopilot(vehicle, "field", home=world.home)
+    ap.mission.replace_all([HOME_ITEM, item(ms.NAV_LAND, 0, 0, alt=0.0)])
+    dt_s = 1.0 / ap.base_rate_hz
+    t_us, dt_us = 0, int(round(dt_s * 1e6))
+    touchdown, armed_after, max_alt_after = None, [], 0.0
+    for k in range(int(300 / dt_s)):
+        if k == 1:
+            assert ap.arm(True)[0] == 0 and ap.set_mode(PLANE_AUTO)[0] == 0
+        imu, gps = world.sample_sensors(t_us)
+        if gps is not None:
+            ap.on_gps(gps)
+        c = ap.on_sensor(imu)
+        ap.post_tick()
+        world.step(c.controls, c.armed, dt_s)
+        t_us += dt_us
+        tr = world.truth
+        assert not tr.crashed, tr.crash_reason
+        if tr.on_ground and touchdown is None:
+            touchdown = (k * dt_s, tr.pos_ned_m.copy(), float(world.plant._vg[2]))
+        if touchdown is not None:
+            armed_after.append(ap.status.armed)
+            max_alt_after = max(max_alt_after, -float(tr.pos_ned_m[2]))
+            if not ap.status.armed and k * dt_s > touchdown[0] + 20:
+                break
+    # THEN it touched down (gently: under 2 m/s sink) beyond the land point on the final's line
+    assert touchdown is not None, "the wing never touched down"
+    t_td, pos_td, sink_m_s = touchdown
+    assert sink_m_s < 2.0 and math.hypot(*pos_td[:2]) < 600.0
+    # and the commander disarmed it within 20 s, on the ground, with the mission complete
+    assert not ap.status.armed and ap.status.landed_state == st.LANDED_ON_GROUND
+    assert armed_after.index(False) * dt_s < 20.0
+    assert ap.nav.mission_state == st.MISSION_COMPLETE
+    assert max_alt_after == 0.0  # it never climbed away

@@ -102,3 +102,71 @@ def test_wing_90_degree_waypoint_turn_is_tight():
     _, radius = fit_circle(rec.pos_true[:n, :2][turning])
     assert r.reached == [1, 2]
     assert radius < 100.0  # 30 deg at 20.7 m/s is 75.7 m; C_h alone ~194 m
+
+
+# -- take-off line and landing approach ----------------------------------------------
+
+
+def _flying(pos_ne, track_deg, alt_m=60.0, speed_m_s=20.7, yaw_deg=None):
+    c, s = math.cos(math.radians(track_deg)), math.sin(math.radians(track_deg))
+    yaw = math.radians(track_deg if yaw_deg is None else yaw_deg)
+    return VehicleState(0, np.array([0.0, 0.0, yaw]), np.zeros(3), np.array([speed_m_s * c, speed_m_s * s, 0.0]),
+                        np.array([*pos_ne, -alt_m]), airspeed_m_s=speed_m_s)
+
+
+def test_wing_climb_out_holds_the_line_it_started_on_not_the_current_heading():
+    # GIVEN a climb-out begun at home flying north
+    p = ParamStore(param_defs("fixed_wing"))
+    f = WingFlyer(p)
+    f.reset(None)
+    f.climb_out(0, 0.1, _flying((0.0, 0.0), 0.0), np.array([0.0, 0.0, -80.0]), math.nan)
+    # WHEN a heading bias has turned it 30 deg right and 20 m east of the line, 500 m on
+    sp = f.climb_out(0, 0.1, _flying((500.0, 20.0), 30.0), np.array([0.0, 0.0, -80.0]), math.nan)
+    # THEN it still aims along the start line, NAV_CARROT_M ahead, and banks back left onto it
+    assert sp.pos_ned_m == pytest.approx([500.0 + p["NAV_CARROT_M"], 0.0, -80.0])
+    assert f.roll_ff_rad < 0.0
+    # and a new climb (after a reset) takes its own line
+    f.reset(None)
+    sp = f.climb_out(0, 0.1, _flying((500.0, 20.0), 90.0), np.array([0.0, 0.0, -80.0]), math.nan)
+    assert sp.pos_ned_m[:2] == pytest.approx([500.0, 20.0 + p["NAV_CARROT_M"]])
+
+
+def test_wing_landing_too_high_flies_out_along_the_line_then_glides_in():
+    from mavpilot.navigation.wing_landing import Approach
+    p = ParamStore(param_defs("fixed_wing"))
+    f = WingFlyer(p)
+    glide_m = 60.0 / p["NAV_LAND_SLOPE"]
+    # GIVEN the wing over the land point at 60 m, flying north: it cannot glide in from here
+    f.land_start(_flying((0.0, 0.0), 0.0), np.array([0.0, 0.0, 0.0]))
+    a = f.approach
+    # THEN the final is the north line through the land point, begun glide_m south of it
+    assert a.phase == Approach.OUTBOUND and a.dir_ne == pytest.approx([1.0, 0.0])
+    assert a.fix_ned == pytest.approx([-glide_m, 0.0, -60.0])
+    sp = f.descend(0, 0.1, _flying((0.0, 0.0), 0.0), None, math.nan)
+    assert sp.pos_ned_m == pytest.approx(a.fix_ned)  # out to the fix, holding the altitude
+    # WHEN it is back at the fix, headed in: the final aims along the line beyond the land point
+    sp = f.descend(0, 0.1, _flying((-glide_m - 5.0, 0.0), 0.0), None, math.nan)
+    assert a.phase == Approach.FINAL
+    assert sp.pos_ned_m[:2] == pytest.approx([-glide_m - 5.0 + p["NAV_CARROT_M"], 0.0], abs=10.0)
+    # and 20 m above the glide path half-way in, the altitude target is far below it (the lead)
+    sp = f.descend(0, 0.1, _flying((-0.5 * glide_m, 0.0), 0.0, alt_m=50.0), None, math.nan)
+    assert -sp.pos_ned_m[2] < 30.0 - 20.0 * 10.0
+    # below the flare height: slow to NAV_ASPD_MIN on a slow sink
+    sp = f.descend(1_000_000, 0.1, _flying((-20.0, 0.0), 0.0, alt_m=3.0), None, math.nan)
+    assert a.phase == Approach.FLARE and sp.airspeed_m_s == p["NAV_ASPD_MIN"]
+
+
+def test_wing_landing_from_far_away_goes_straight_in():
+    from mavpilot.navigation.wing_landing import Approach
+    p = ParamStore(param_defs("fixed_wing"))
+    f = WingFlyer(p)
+    # 1500 m south-west of the point at 60 m (600 m of glide needed): straight in from here
+    s = _flying((-1500.0 / math.sqrt(2), -1500.0 / math.sqrt(2)), 90.0)
+    f.land_start(s, np.array([0.0, 0.0, 0.0]))
+    a = f.approach
+    assert a.phase == Approach.FINAL
+    assert a.dir_ne == pytest.approx([math.sqrt(0.5), math.sqrt(0.5)])
+    sp = f.descend(0, 0.1, s, None, math.nan)
+    # above the path's start it holds its altitude (never climbs to it); the target is on the line
+    assert -sp.pos_ned_m[2] == pytest.approx(60.0)
+    assert sp.pos_ned_m[0] == pytest.approx(sp.pos_ned_m[1])

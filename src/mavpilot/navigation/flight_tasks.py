@@ -19,7 +19,16 @@ from mavpilot.topics import AttitudeSetpoint, NAN3, TrajectorySetpoint, VehicleS
 
 
 class Lander:
-    """Descend over a point and detect touchdown (terrain-independent on the helicopter)."""
+    """Land on a point and detect touchdown.
+
+    Helicopter: descend over the point; touchdown is still after having
+    descended, or still below NAV_LDET_ALT_M (terrain-independent).
+    Wing: the flyer's landing approach (:class:`~mavpilot.navigation.wing_landing.Approach`:
+    a straight final on the glide path, flare, roll on along the line);
+    touchdown is :meth:`wing_stopped` (slower than a wing can fly) or the
+    estimate's ``on_ground``, for NAV_LDET_S. "Low and level" is no
+    touchdown for a wing: it flies level at 20 m/s a metre above the ground.
+    """
 
     def __init__(self, flyer, params: ParamStore, heli: bool) -> None:
         self.f, self.p, self.heli = flyer, params, heli
@@ -34,6 +43,20 @@ class Lander:
         self._still_since_us = None
         self._descended = False
         self.f.reset(state)
+        if not self.heli:
+            self.f.land_start(state, point)
+
+    def wing_stopped(self, state: VehicleState) -> bool:
+        """Wing on the ground: under half NAV_ASPD_MIN over the ground and through the air
+        (the pitot ignored without a reading) and under NAV_LDET_VZ vertically."""
+        p = self.p
+        v = np.asarray(state.vel_ned_m_s, dtype=float)
+        if not (state.velocity_valid and np.all(np.isfinite(v))):
+            return False
+        slow_m_s = 0.5 * p["NAV_ASPD_MIN"]
+        air = float(state.airspeed_m_s)
+        return (math.hypot(v[0], v[1]) < slow_m_s and not air >= slow_m_s
+                and abs(v[2]) < p["NAV_LDET_VZ"])
 
     def step(self, t_us: int, dt: float, state: VehicleState, pos_ok: bool):
         """Returns (TrajectorySetpoint, AttitudeSetpoint)."""
@@ -50,6 +73,9 @@ class Lander:
         else:
             sp = TrajectorySetpoint(t_us, NAN3, np.array([math.nan, math.nan, speed]))
             lagging = False
+        if not self.heli:
+            self._detect(t_us, state.on_ground or self.wing_stopped(state), p["NAV_LDET_S"])
+            return sp, att
         vz = float(state.vel_ned_m_s[2])
         still = abs(vz) < p["NAV_LDET_VZ"]
         # A hovering vehicle lags the descending reference before it starts to sink:
@@ -63,6 +89,16 @@ class Lander:
         else:
             self._still_since_us = None
         return sp, att
+
+    def _detect(self, t_us: int, touched: bool, for_s: float) -> None:
+        """Landed once ``touched`` has held for ``for_s`` seconds."""
+        if not touched:
+            self._still_since_us = None
+            return
+        if self._still_since_us is None:
+            self._still_since_us = t_us
+        if (t_us - self._still_since_us) * 1e-6 >= for_s:
+            self.landed = True
 
 
 class Climber:

@@ -82,6 +82,17 @@ def param_defs(kind: str) -> list[ParamDef]:
             P("NAV_CARROT_M", 1000.0, 100, 10000, "m", "distance of straight-ahead targets (climb-out)"),
             P("NAV_TKOFF_ALT_M", 50.0, 5, 1000, "m", "TAKEOFF mode climb-out altitude above home"),
             P("NAV_LAND_SLOPE", 0.1, 0.02, 0.5, "", "landing glide slope (height per distance)"),
+            # From the 2 m/s glide the flare's pitch-up takes ~2 s to bite; 4 m touches down
+            # at 0.1-0.9 m/s.
+            P("NAV_FLARE_ALT_M", 4.0, 0.5, 20, "m", "landing: flare below this height above the land point"),
+            P("NAV_FLARE_SINK", 0.3, 0.05, 2, "m/s", "landing: altitude-target sink rate after the flare"),
+            # The field C_a (altitude -> throttle, time constant ~170 s) sinks only ~0.2 m/s
+            # for a 60 m error, too slow for a 2 m/s glide: the altitude target leads the glide
+            # path by this times the height error (20 tracks it with both gain sets) plus the
+            # error's integral (C_a's integrator needs a standing error to keep the throttle
+            # falling; without it the touchdown was ~450 m long, with it ~200 m).
+            P("NAV_GLIDE_GAIN", 20.0, 0, 100, "", "landing: altitude-target lead per metre above the glide path"),
+            P("NAV_GLIDE_KI", 0.5, 0, 5, "1/s", "landing: altitude-target lead per metre-second above it"),
             P("NAV_LDET_VZ", 0.5, 0.01, 5, "m/s", "touchdown: vertical speed below this"),
             P("NAV_LDET_S", 1.0, 0.1, 10, "s", "touchdown: for this long"),
             P("NAV_LDET_ALT_M", 1.0, 0.1, 10, "m", "touchdown: below this height above home"),

@@ -151,7 +151,8 @@ class MissionExecutor:
         if done:
             if not self._emitted:
                 self.reached.append(self.seq)
-            if item.command in (ms.NAV_LAND, ms.NAV_RETURN_TO_LAUNCH) and self.heli:
+            # Stay landed (the commander disarms on it); the wing's RTL ends loitering instead.
+            if item.command == ms.NAV_LAND or (item.command == ms.NAV_RETURN_TO_LAUNCH and self.heli):
                 self._ended_landed = True
             self._prev = np.array(self._target)
             self._last_target = self._prev
@@ -225,8 +226,15 @@ class MissionExecutor:
             self._target = np.array([0.0, 0.0, -self.p["NAV_RTL_ALT_M"]])
         elif cmd == ms.NAV_LAND:
             self._target = self._item_pos(item, state)
+            if not self.heli:
+                # The lander flies the whole approach: a straight final through the item's
+                # point down to the ground at the item's altitude (no point: straight ahead).
+                self._phase = 1
+                positioned = item.has_position() and item.frame != ms.FRAME_MISSION
+                self.lander.start(state, self._target if positioned else None)
+                return
             self._target[2] = state.pos_ned_m[2]  # approach at the current altitude
-            if not self.heli or not item.has_position():
+            if not item.has_position():
                 self._phase = 1
                 self.lander.start(state, self._target)
         else:

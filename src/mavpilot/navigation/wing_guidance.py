@@ -8,6 +8,15 @@ circle's centripetal term plus a radial PD) and the coordinated-turn bank
 for it, :attr:`WingFlyer.roll_ff_rad` = atan(a_lat / g), which the
 navigator hands the law as ``AttitudeSetpoint.roll_rad`` (bank feed-forward).
 
+Take-off and landing fly fixed lines (ArduPlane-like): :meth:`WingFlyer.climb_out`
+holds the line along the ground track captured when the climb starts, and a landing
+(:meth:`WingFlyer.land_start`, then :meth:`WingFlyer.descend`) flies a straight final
+through the land point on the NAV_LAND_SLOPE glide path (first flying out to the start
+of the final when too high for it; :mod:`mavpilot.navigation.wing_landing`), flares at
+NAV_FLARE_ALT_M by slowing to
+NAV_ASPD_MIN (the pitch-up trades speed for height) on a slow sink, and keeps going
+straight along the line past the land point until it touches down.
+
 Conventions as in :mod:`mavpilot.navigation.guidance` (NED metres about
 home, m/s, rad; orbit ``direction`` +1 clockwise seen from above).
 """
@@ -20,11 +29,23 @@ import numpy as np
 
 from mavpilot.navigation.guidance import (TWO_PI, bearing_rad, horiz_dist_m, loiter_carrot, passed_point,
                                           wrap_pi)
+from mavpilot.navigation.wing_landing import Approach, clip_lead_m, glide_alt_target_m
 from mavpilot.params import ParamStore
 from mavpilot.topics import NAN3, TrajectorySetpoint, VehicleState
 
 G_M_S2 = 9.80665
 _FF_MAX_RAD = math.radians(80.0)  # atan of a huge demand; the law clips to its roll limit
+
+def line_carrot(pos_ned: np.ndarray, origin_ned: np.ndarray, dir_ne: np.ndarray,
+                ahead_m: float) -> np.ndarray:
+    """The point ``ahead_m`` beyond the vehicle's foot on the line (2-D, NED m).
+
+    The line runs from ``origin_ned`` along the unit vector ``dir_ne`` (north,
+    east) without end; the foot is never behind the origin.
+    """
+    o = np.asarray(origin_ned[:2], dtype=float)
+    along = max(float((np.asarray(pos_ned[:2], dtype=float) - o) @ dir_ne), 0.0)
+    return o + dir_ne * (along + ahead_m)
 
 
 def turn_radius_m(speed_m_s: float, bank_rad: float) -> float:
@@ -121,11 +142,15 @@ class WingFlyer:
         self._leg: tuple[np.ndarray, np.ndarray] | None = None
         self.roll_ff_rad = 0.0
         self.lat_accel_m_s2 = 0.0
+        self._climb_line: tuple[np.ndarray, np.ndarray] | None = None  # (origin NED m, unit N/E)
+        self.approach: Approach | None = None
 
     def reset(self, state: VehicleState, pos_ned_m: np.ndarray | None = None) -> None:
+        """Restart guidance from the vehicle; the landing approach in progress is kept."""
         self._last_bearing = math.nan
         self._glide_alt_m = math.inf
         self._leg = None
+        self._climb_line = None  # the next climb-out captures its line afresh
 
     def stop_point(self, state: VehicleState) -> np.ndarray:
         return np.array(state.pos_ned_m, dtype=float)
@@ -240,30 +265,99 @@ class WingFlyer:
 
     def climb_out(self, t_us: int, dt: float, state: VehicleState, point: np.ndarray,
                   speed: float) -> TrajectorySetpoint:
-        """Straight ahead along the current heading, climbing to ``point``'s altitude."""
-        yaw = float(state.euler_rad[2])
-        ahead = self.p["NAV_CARROT_M"]
-        tgt = np.array([state.pos_ned_m[0] + ahead * math.cos(yaw),
-                        state.pos_ned_m[1] + ahead * math.sin(yaw), point[2]])
-        self._set_accel(0.0)
+        """Climb to ``point``'s altitude along the line the climb started on.
+
+        The first call after :meth:`reset` captures the line: from the vehicle
+        along its ground track (its heading below 5 m/s ground speed). The
+        target runs NAV_CARROT_M ahead of the vehicle's foot on that line and
+        the feed-forward is the L1 law on it, so a heading bias is corrected
+        back onto the line instead of turning the climb (the target used to be
+        re-aimed along the current heading every tick).
+        """
+        if self._climb_line is None:
+            self._climb_line = (np.array(state.pos_ned_m, dtype=float), self._track_dir(state))
+        origin, u = self._climb_line
+        tgt = np.empty(3)
+        tgt[:2] = line_carrot(state.pos_ned_m, origin, u, self.p["NAV_CARROT_M"])
+        tgt[2] = point[2]
+        self._follow_line(state, origin, tgt)
         return self._sp(t_us, tgt)
+
+    def _track_dir(self, state: VehicleState) -> np.ndarray:
+        """Unit (north, east) of the ground track; of the heading below 5 m/s ground speed."""
+        v = np.asarray(state.vel_ned_m_s[:2], dtype=float)
+        speed = float(np.hypot(*v)) if state.velocity_valid and np.all(np.isfinite(v)) else 0.0
+        if speed >= 5.0:
+            return v / speed
+        yaw = float(state.euler_rad[2])
+        yaw = yaw if math.isfinite(yaw) else 0.0
+        return np.array([math.cos(yaw), math.sin(yaw)])
+
+    def _follow_line(self, state: VehicleState, start_ned: np.ndarray, end_ned: np.ndarray) -> None:
+        """Feed-forward: the L1 law on the leg start -> end (the law flies toward ``end``)."""
+        self._leg = None  # a later goto starts its leg at the vehicle
+        if not np.all(np.isfinite(state.pos_ned_m[:2])):
+            self._set_accel(0.0)
+            return
+        vel = self._ground_vel(state)
+        l1 = self._l1_m(vel)
+        aim = l1_aim_point(state.pos_ned_m, start_ned, end_ned, l1)
+        self._set_accel(l1_accel_m_s2(state.pos_ned_m, vel, aim, l1))
 
     def heading_alt(self, t_us: int, heading_rad: float, down_m: float) -> TrajectorySetpoint:
         self._set_accel(0.0)
         return self._sp(t_us, [math.nan, math.nan, down_m], yaw=heading_rad)
 
+    def land_start(self, state: VehicleState, point: np.ndarray | None) -> None:
+        """Plan the landing on ``point`` (NED m; its down is the ground there).
+
+        ``None``: land straight ahead on the ground at home altitude. See
+        :class:`Approach` for the geometry.
+        """
+        self.approach = Approach.plan(state, point, self._track_dir(state), self.p)
+        self._leg = None
+
     def descend(self, t_us: int, dt: float, state: VehicleState, point: np.ndarray,
                 speed: float) -> TrajectorySetpoint:
-        """Glide toward ``point`` on a slope NAV_LAND_SLOPE; aim beyond it once close."""
-        d = horiz_dist_m(state.pos_ned_m, point)
-        # The glide target only ever sinks: below the current altitude and the slope line.
-        self._glide_alt_m = max(0.0, min(self._glide_alt_m, -float(state.pos_ned_m[2]),
-                                         d * self.p["NAV_LAND_SLOPE"]))
-        alt = self._glide_alt_m
-        tgt = np.array(point, dtype=float)
-        if d < 2.0 * self.p["NAV_WP_RAD_M"]:
-            b = float(state.euler_rad[2])
-            tgt[:2] = np.asarray(state.pos_ned_m[:2]) + self.p["NAV_CARROT_M"] * np.array([math.cos(b), math.sin(b)])
-        tgt[2] = -alt
-        self._pursue(state, tgt)
-        return self._sp(t_us, tgt)
+        """Fly the landing planned by :meth:`land_start` (planned here from ``point`` if not).
+
+        Out to the start of the final when too high for the slope (holding the
+        altitude), then the final: along the line through the land point and
+        beyond it, the altitude target leading the glide path (see
+        NAV_GLIDE_GAIN, NAV_GLIDE_KI); below NAV_FLARE_ALT_M the NAV_ASPD_MIN
+        flare on a NAV_FLARE_SINK sink, until touchdown.
+        """
+        a = self.approach
+        if a is None:
+            self.land_start(state, point)
+            a = self.approach
+        pos = np.asarray(state.pos_ned_m, dtype=float)
+        if a.phase == Approach.OUTBOUND:
+            if self.reached(state, a.fix_ned, self.p["NAV_WP_RAD_M"], a.start_ned):
+                a.phase = Approach.FINAL
+            else:
+                return self.goto(t_us, dt, state, a.fix_ned)
+        tgt = np.empty(3)
+        tgt[:2] = line_carrot(pos, a.fix_ned, a.dir_ne, self.p["NAV_CARROT_M"])
+        self._follow_line(state, a.fix_ned, tgt)
+        alt_m, ground_alt_m = -float(pos[2]), -float(a.land_ned[2])
+        t_s = t_us * 1e-6
+        if a.phase == Approach.FINAL and math.isfinite(alt_m) \
+                and alt_m - ground_alt_m < self.p["NAV_FLARE_ALT_M"]:
+            a.phase, a.flare_t_s, a.flare_alt_m = Approach.FLARE, t_s, alt_m
+        if a.phase == Approach.FLARE:
+            sink = self.p["NAV_FLARE_SINK"]
+            path_alt = a.flare_alt_m - sink * max(t_s - a.flare_t_s, 0.0)
+            airspeed = self.p["NAV_ASPD_MIN"]  # slow down: the pitch-up arrests the sink
+        else:
+            to_go_m = float((a.land_ned[:2] - pos[:2]) @ a.dir_ne)
+            # Never above the altitude the final began at: a glide path, not a climb.
+            path_alt = min(ground_alt_m + to_go_m * self.p["NAV_LAND_SLOPE"], a.top_alt_m)
+            airspeed = speed
+        self._glide_alt_m = path_alt
+        if math.isfinite(alt_m):
+            ki = self.p["NAV_GLIDE_KI"]
+            a.lead_int_m = clip_lead_m(a.lead_int_m + ki * (path_alt - alt_m) * dt)
+        gain = self.p["NAV_GLIDE_GAIN"]
+        tgt[2] = -glide_alt_target_m(path_alt, alt_m, gain, a.lead_int_m)
+        return self._sp(t_us, tgt, airspeed)
