@@ -227,11 +227,15 @@ class Autopilot:
         return self._nav_request(self.navigator.set_guided_target, pos_ned_m, vel_ned_m_s,
                                  yaw_rad, yaw_rate_rad_s, t_us=self._now_us())
 
-    def reposition(self, pos_ned_m) -> tuple[bool, str]:
-        return self._nav_request(self.navigator.reposition, pos_ned_m, t_us=self._now_us())
+    def reposition(self, pos_ned_m, yaw_rad: float = float("nan")) -> tuple[bool, str]:
+        return self._nav_request(self.navigator.reposition, pos_ned_m, yaw_rad, t_us=self._now_us())
 
     def attitude_target(self, sp: AttitudeSetpoint) -> tuple[bool, str]:
         return self._nav_request(self.navigator.set_attitude_target, sp)
+
+    def land_at(self, pos_ned_m=None) -> tuple[bool, str]:
+        """Where the next LAND touches down (NAV_LAND's lat/lon as NED m); None: where it starts."""
+        return self._nav_request(self.navigator.land, pos_ned_m)
 
     def change_speed(self, speed_m_s: float) -> tuple[bool, str]:
         return self._nav_request(self.navigator.change_speed, speed_m_s, t_us=self._now_us())

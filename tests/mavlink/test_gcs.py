@@ -323,3 +323,24 @@ def test_a_refused_arm_says_each_reason_once():
         assert len(texts) == len(set(texts))
     finally:
         b.close()
+
+
+def test_takeoff_with_a_nan_altitude_climbs_to_the_default_take_off_altitude(bench):
+    from mavpilot.commander.modes import ModeTable
+
+    assert bench.ap.set_mode(ModeTable("helicopter").number("GUIDED"))[0] == M.MAV_RESULT_ACCEPTED
+    assert bench.ap.arm(True)[0] == M.MAV_RESULT_ACCEPTED
+    bench.run(0.2)
+    assert _ack(bench, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, math.nan) == M.MAV_RESULT_ACCEPTED
+    assert bench.ap.navigator._takeoff_alt == bench.ap.params["NAV_TKOFF_ALT_M"]
+
+
+def test_land_with_a_position_lands_there_and_an_unset_one_lands_here(bench):
+    home = bench.ap.home
+    assert _ack(bench, M.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, home.lat_deg + 20 / 111_320.0,
+                home.lon_deg, 0) == M.MAV_RESULT_ACCEPTED
+    pt = bench.ap.navigator._land_pt  # consumed at the LAND entry of an armed vehicle; this one is grounded
+    assert pt is not None and pt[0] == pytest.approx(20.0, abs=0.5) and abs(pt[1]) < 0.5
+    bench.run(2.1)
+    assert _ack(bench, M.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0) == M.MAV_RESULT_ACCEPTED  # 0/0: here
+    assert bench.ap.navigator._land_pt is None

@@ -292,6 +292,23 @@ def test_the_wing_refuses_attitude_targets_in_guided():
     assert not ok and "MANUAL" in why
 
 
+def test_land_at_a_point_flies_there_at_altitude_then_descends_onto_it():
+    # GIVEN a heli hovering at 10 m over home, WHEN told to LAND 20 m north-east
+    r = Rig().airborne()
+    assert r.nav.land([14.0, 14.0, 0.0]) == (True, "")
+    r.mode("LAND")
+    n0 = len(r.log)
+    r.run(60)
+    track = [p for _, p, _, _ in r.log[n0:]]
+    # THEN it first flies over the point at its altitude (no descent while still far off) ...
+    far = [p for p in track if math.hypot(p[0] - 14.0, p[1] - 14.0) > 5.0]
+    assert far and max(p[2] for p in far) < -9.0
+    # ... then lands on it and the navigator reports the touchdown
+    assert r.sim.pos[2] == 0.0 and math.hypot(r.sim.pos[0] - 14.0, r.sim.pos[1] - 14.0) < 1.5
+    assert any(o.landed for *_, o in r.log[n0:])
+    assert not r.nav.land([math.nan, 1.0, 0.0])[0]
+
+
 def test_wing_loiter_circles_at_the_loiter_radius():
     r = Rig("fixed_wing")
     r.run(0.2)

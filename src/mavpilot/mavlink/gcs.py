@@ -214,7 +214,7 @@ class GcsInterface:
         return self.ap.set_mode(int(req.p2))
 
     def _cmd_takeoff(self, req):
-        alt = req.p7
+        alt = value_or(req, 7, self.ap.params["NAV_TKOFF_ALT_M"])  # NaN: the default take-off altitude
         if not (math.isfinite(alt) and alt > 0):
             raise CommandDenied(f"takeoff altitude must be > 0 m, got {alt:g}")
         if self.ap.kind == "fixed_wing":
@@ -228,6 +228,15 @@ class GcsInterface:
     def _cmd_land(self, req):
         if self.ap.kind == "fixed_wing":
             return UNSUPPORTED, "the wing lands by a mission ending in NAV_LAND"
+        lat, lon, _ = global_position(req)
+        point = None  # no position (NaN, or 0/0 as MAVSDK and MAVProxy send): land here
+        if math.isfinite(lat) and math.isfinite(lon):
+            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+                raise CommandDenied(f"NAV_LAND position {lat:g}, {lon:g} is out of range")
+            point = lla_to_ned(lat, lon, 0.0, self.ap.home)
+        ok, reason = self.ap.land_at(point)
+        if not ok:
+            return DENIED, reason
         return self._mode("LAND")
 
     def _cmd_rtl(self, req):
@@ -251,7 +260,13 @@ class GcsInterface:
             result = self._mode("GUIDED")
             if result[0] != ACCEPTED:
                 return result
-        return self._result(self.ap.reposition(ned))
+        speed = value_or(req, 1, -1.0)
+        if speed > 0:  # p1 ground speed (-1 / NaN: keep the one in use)
+            result = self._result(self.ap.change_speed(speed))
+            if result[0] != ACCEPTED:
+                return result
+        yaw_deg = req.p4  # NaN: keep the heading logic in use
+        return self._result(self.ap.reposition(ned, math.radians(yaw_deg) if math.isfinite(yaw_deg) else math.nan))
 
     def _cmd_change_speed(self, req):
         # common.xml: param1 speed type (0 airspeed, 1 ground speed, 2 climb, 3 descent);

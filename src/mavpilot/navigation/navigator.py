@@ -115,6 +115,7 @@ class Navigator:
         self._alt_down = 0.0
         self._heading = 0.0
         self._land_pt: np.ndarray | None = None
+        self._land_approach: np.ndarray | None = None  # NAV_LAND's point, flown to before the descent
         self._att: AttitudeSetpoint | None = None
         self._att_us = 0
         self._g_kind = "hold"  # hold | goto | direct | takeoff | attitude
@@ -168,11 +169,12 @@ class Navigator:
         self._g_us = int(t_us)
         return True, ""
 
-    def reposition(self, pos_ned_m, t_us: int = 0) -> tuple[bool, str]:
-        """DO_REPOSITION / guided goto: fly to ``pos_ned_m`` (NaN components: keep current)."""
+    def reposition(self, pos_ned_m, yaw_rad: float = math.nan, t_us: int = 0) -> tuple[bool, str]:
+        """DO_REPOSITION / guided goto: fly to ``pos_ned_m`` (NaN components: keep current),
+        the helicopter turning to ``yaw_rad`` (NaN: its heading logic as before)."""
         pos = np.array(pos_ned_m, dtype=float).reshape(3)
         pos = np.where(np.isfinite(pos), pos, self._ref_point())
-        return self.set_guided_target(pos, None, math.nan, math.nan, t_us)
+        return self.set_guided_target(pos, None, yaw_rad, math.nan, t_us)
 
     def set_attitude_target(self, sp: AttitudeSetpoint) -> tuple[bool, str]:
         """SET_ATTITUDE_TARGET: the stick of the attitude modes (helicopter STABILIZE and
@@ -210,8 +212,17 @@ class Navigator:
         return True, ""
 
     def land(self, pos_ned_m=None) -> tuple[bool, str]:
-        """Landing point for the next LAND entry (NAV_LAND's lat/lon); None: where LAND starts."""
-        self._land_pt = None if pos_ned_m is None else np.array(pos_ned_m, dtype=float).reshape(3)
+        """Landing point for the next LAND entry (NAV_LAND's lat/lon; down ignored); None: where
+        LAND starts. The helicopter flies there at its altitude first, then descends."""
+        if pos_ned_m is None:
+            self._land_pt = None
+            return True, ""
+        pt = np.array(pos_ned_m, dtype=float).reshape(3)
+        if not np.all(np.isfinite(pt[:2])):
+            return False, "landing point needs a finite north and east"
+        if math.hypot(pt[0], pt[1]) > self.p["NAV_GUID_MAX_M"]:
+            return False, f"landing point {math.hypot(pt[0], pt[1]):.0f} m from home > NAV_GUID_MAX_M"
+        self._land_pt = pt
         return True, ""
 
     def change_speed(self, speed_m_s: float, t_us: int = 0) -> tuple[bool, str]:
@@ -312,8 +323,12 @@ class Navigator:
             self.f.reset(state)
             self.f.orbit_start(state, self._hold_pt, r, d)
         elif status.mode_name == "LAND":
-            self.lander.start(state, self._land_pt)
-            self._land_pt = None
+            pt, self._land_pt, self._land_approach = self._land_pt, None, None
+            if self.heli and pt is not None and math.hypot(*(pt[:2] - state.pos_ned_m[:2])) > self.p["NAV_WP_RAD_M"]:
+                self._land_approach = np.array([pt[0], pt[1], state.pos_ned_m[2]])  # over it first
+                self.f.reset(state)
+            else:
+                self.lander.start(state, pt)
         elif status.mode_name == "RTL":
             self.returner.start(state)
         elif status.mode_name == "TAKEOFF":
@@ -369,6 +384,11 @@ class Navigator:
             speed = self.p["NAV_CIRC_M_S"] if self.heli else self._speed
             return self.f.orbit(t_us, dt, state, speed), AttitudeSetpoint(t_us)
         if nav == NavMode.LAND:
+            if self._land_approach is not None:
+                if not self.f.reached(state, self._land_approach, self.p["NAV_WP_RAD_M"]):
+                    return self.f.goto(t_us, dt, state, self._land_approach, self._speed), AttitudeSetpoint(t_us)
+                pt, self._land_approach = self._land_approach, None
+                self.lander.start(state, pt)
             return self.lander.step(t_us, dt, state, pos_ok)
         if nav == NavMode.RTL:
             return self.returner.step(t_us, dt, state, pos_ok)
