@@ -309,6 +309,19 @@ def test_land_at_a_point_flies_there_at_altitude_then_descends_onto_it():
     assert not r.nav.land([math.nan, 1.0, 0.0])[0]
 
 
+def test_wing_loiter_flies_the_speed_change_speed_asked():
+    r = Rig("fixed_wing")
+    r.run(0.2)
+    r.arm()
+    r.run(5)
+    assert r.nav.change_speed(25.0) == (True, "")
+    r.run(1)
+    assert r.out.trajectory.airspeed_m_s == 25.0  # LOITER: DO_CHANGE_SPEED holds while loitering too
+    assert r.nav.change_speed(0.0) == (True, "")  # back to the default
+    r.run(1)
+    assert r.out.trajectory.airspeed_m_s == 20.7
+
+
 def test_wing_loiter_circles_at_the_loiter_radius():
     r = Rig("fixed_wing")
     r.run(0.2)

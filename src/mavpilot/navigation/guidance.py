@@ -261,7 +261,9 @@ class HeliFlyer:
         return (self.ref.at(target) and horiz_dist_m(state.pos_ned_m, target) <= radius_m
                 and dz <= max(self.p["NAV_ALT_ACC_M"], 0.0))
 
-    def hold(self, t_us: int, dt: float, state: VehicleState, point: np.ndarray) -> TrajectorySetpoint:
+    def hold(self, t_us: int, dt: float, state: VehicleState, point: np.ndarray,
+             speed: float = math.nan) -> TrajectorySetpoint:
+        """Hold ``point`` (``speed``: the wing's loiter airspeed; a hover has none)."""
         return self.goto(t_us, dt, state, point)
 
     def orbit_start(self, state: VehicleState, center: np.ndarray, radius_m: float, direction: float) -> None:

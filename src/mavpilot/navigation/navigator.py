@@ -377,7 +377,7 @@ class Navigator:
         if self._hold_pt is None and pos_ok:
             self._hold_pt = self.f.stop_point(state)  # position became valid after entry
         if nav == NavMode.HOLD:
-            return self.f.hold(t_us, dt, state, self._hold_pt), AttitudeSetpoint(t_us)
+            return self.f.hold(t_us, dt, state, self._hold_pt, self._speed), AttitudeSetpoint(t_us)
         if nav == NavMode.GUIDED:
             return self._guided(t_us, dt, state), AttitudeSetpoint(t_us)
         if nav == NavMode.CIRCLE:
@@ -427,7 +427,7 @@ class Navigator:
             if has_vel.any() and timed_out:
                 # Velocity not refreshed: stop and hold here (ArduCopter GUID_TIMEOUT).
                 self._g_kind, self._hold_pt = "hold", self.f.stop_point(state)
-                return self.f.hold(t_us, dt, state, self._hold_pt)
+                return self.f.hold(t_us, dt, state, self._hold_pt, self._speed)
             pos = np.array(self._g_pos)
             if has_vel.any():
                 # The reference follows the vehicle so a timeout holds where it is (bumpless).
@@ -440,7 +440,7 @@ class Navigator:
             if not has_vel.any():
                 self.f.ref.reset(np.where(np.isfinite(pos), pos, state.pos_ned_m))
             return sp
-        return self.f.hold(t_us, dt, state, self._hold_pt)
+        return self.f.hold(t_us, dt, state, self._hold_pt, self._speed)
 
     def _output(self, t_us: int, sp_att, status: CommanderStatus) -> NavOutput:
         sp, att = sp_att

@@ -214,11 +214,13 @@ class WingFlyer:
         r = max(radius_m, 1.0)
         return max(r, turn_radius_m(v, math.radians(bank))) if bank > 0 else r
 
-    def hold(self, t_us: int, dt: float, state: VehicleState, point: np.ndarray) -> TrajectorySetpoint:
+    def hold(self, t_us: int, dt: float, state: VehicleState, point: np.ndarray,
+             speed: float = math.nan) -> TrajectorySetpoint:
+        """Loiter over ``point`` at airspeed ``speed`` (NaN: the cruise airspeed)."""
         if horiz_dist_m(point, self._orbit_center) > 1e-3 or self._orbit_asked != self.p["NAV_LOIT_RAD_M"]:
             self.orbit_start(state, point, self.p["NAV_LOIT_RAD_M"], self.p["NAV_LOIT_DIR"])
         self._orbit_center[2] = point[2]
-        return self.orbit(t_us, dt, state, math.nan)
+        return self.orbit(t_us, dt, state, speed)
 
     def orbit_start(self, state: VehicleState, center: np.ndarray, radius_m: float, direction: float) -> None:
         self._orbit_center = np.array(center, dtype=float)
