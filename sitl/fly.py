@@ -233,8 +233,9 @@ def main(args) -> int:
     from mavpilot.cli import CliError
 
     vehicle = load_vehicle(args.vehicle)
+    scenario = args.scenario or ("hover" if vehicle.kind == "helicopter" else "waypoints")
     try:
-        result = fly(vehicle, args.law, args.scenario, args.duration, args.seed, noise=not args.no_noise,
+        result = fly(vehicle, args.law, scenario, args.duration, args.seed, noise=not args.no_noise,
                      flight_log=getattr(args, "flight_log", None))
     except ValueError as exc:
         raise CliError(str(exc)) from None

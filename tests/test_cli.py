@@ -34,3 +34,17 @@ def test_run_as_a_module_a_user_error_is_one_line_not_a_traceback(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "mavpilot: error: --home must be LAT,LON,ALT" in r.stderr
+
+
+def test_fly_refuses_a_non_positive_duration(capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["fly", "--duration", "-5"])
+    assert "argument --duration: -5 is not > 0" in capsys.readouterr().err
+
+
+def test_fly_defaults_to_a_scenario_the_vehicle_has():
+    assert build_parser().parse_args(["fly", "--vehicle", "elevon"]).scenario is None  # chosen per kind
+    r = subprocess.run([sys.executable, "-m", "mavpilot.cli", "fly", "--vehicle", "elevon", "--duration", "5",
+                        "--json"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert '"scenario": "waypoints"' in r.stdout

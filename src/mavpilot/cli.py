@@ -31,6 +31,17 @@ def _int_range(lo: int, hi: int | None = None):
     return parse
 
 
+def _positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"{value:g} is not > 0")
+    return value
+
+
 _SYSID = _int_range(1, 255)  # MAVLink system ids (0 is broadcast)
 _INSTANCE = _int_range(0, 1000)  # keeps 4560 + N and 5760 + 10 N valid ports
 
@@ -49,8 +60,10 @@ def _add_fly(sub) -> None:
     p.add_argument("--vehicle", default="heli", help="heli, elevon, or a vehicle .toml path")
     p.add_argument("--law", default=None,
                    help="heli: cascaded | lqg; elevon: designed | field (default: cascaded / field)")
-    p.add_argument("--scenario", default="hover", help="hover, gust-recovery, circle, gps-loss, sysid, waypoints, turbulence")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--scenario", default=None,
+                   help="hover, gust-recovery, circle, gps-loss, sysid, waypoints, turbulence "
+                        "(default: hover for the helicopter, waypoints for the wing)")
+    p.add_argument("--duration", type=_positive_float, default=None, help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, default=1, help="seed for every noise source")
     p.add_argument("--json", action="store_true", help="print metrics as one JSON object")
     p.add_argument("--plots", metavar="DIR", default=None, help="write PNG time histories to DIR")
