@@ -105,8 +105,13 @@ class VehicleEndpoint:
             return
         ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        ls.bind((self.host, self.port))
-        ls.listen(1)
+        try:
+            ls.bind((self.host, self.port))
+            ls.listen(1)
+        except OSError as exc:
+            ls.close()
+            raise OSError(exc.errno, f"simulator port tcp:{self.host}:{self.port}: {exc.strerror}"
+                                     " (another SITL instance? try --instance N)") from None
         self.listener = ls
 
     def accept(self) -> tuple:

@@ -179,3 +179,15 @@ def test_serial_pty_plant_resends_a_lost_frame_and_ignores_a_stale_answer(tmp_pa
     assert seen[:2] == [0, 0] and srv.vehicles[0].resends >= 1
     assert sorted(set(seen)) == [k * 20_000 for k in range(10)], str(seen)  # every step, none skipped
     assert stepped and all(t == answered for t, answered in stepped), stepped  # the stale one was ignored
+
+
+def test_a_busy_simulator_port_is_named_in_the_error():
+    from sitl.plant_server import VehicleEndpoint
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        port = busy.getsockname()[1]
+        ep = VehicleEndpoint(World(load_vehicle("heli"), seed=1), 50.0, port, "127.0.0.1", 1, 10.0)
+        with pytest.raises(OSError, match=f"simulator port tcp:127.0.0.1:{port}: .*--instance"):
+            ep.listen()
