@@ -337,10 +337,12 @@ def test_takeoff_with_a_nan_altitude_climbs_to_the_default_take_off_altitude(ben
 
 def test_land_with_a_position_lands_there_and_an_unset_one_lands_here(bench):
     home = bench.ap.home
+    asked = []
+    land_at = bench.ap.land_at
+    bench.ap.land_at = lambda pos=None: asked.append(pos) or land_at(pos)
     assert _ack(bench, M.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, home.lat_deg + 20 / 111_320.0,
                 home.lon_deg, 0) == M.MAV_RESULT_ACCEPTED
-    pt = bench.ap.navigator._land_pt  # consumed at the LAND entry of an armed vehicle; this one is grounded
-    assert pt is not None and pt[0] == pytest.approx(20.0, abs=0.5) and abs(pt[1]) < 0.5
+    assert asked[0][0] == pytest.approx(20.0, abs=0.5) and abs(asked[0][1]) < 0.5
     bench.run(2.1)
     assert _ack(bench, M.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0) == M.MAV_RESULT_ACCEPTED  # 0/0: here
-    assert bench.ap.navigator._land_pt is None
+    assert asked[-1] is None

@@ -309,6 +309,35 @@ def test_land_at_a_point_flies_there_at_altitude_then_descends_onto_it():
     assert not r.nav.land([math.nan, 1.0, 0.0])[0]
 
 
+def test_land_at_a_point_after_an_earlier_landing_does_not_count_that_touchdown():
+    # GIVEN a heli that landed (and disarmed) once, then took off again
+    r = Rig().airborne()
+    r.mode("LAND")
+    r.run(30)
+    assert not r.status.armed
+    r.airborne()
+    # WHEN told to LAND on a point 20 m away
+    assert r.nav.land([14.0, 14.0, 0.0]) == (True, "")
+    r.mode("LAND")
+    n0 = len(r.log)
+    r.run(60)
+    # THEN it stays armed and reports no touchdown until it is down over the point
+    for _, pos, status, out in r.log[n0:]:
+        if math.hypot(pos[0] - 14.0, pos[1] - 14.0) > 3.0:
+            assert status.armed and not out.landed, pos
+    assert math.hypot(r.sim.pos[0] - 14.0, r.sim.pos[1] - 14.0) < 1.5 and r.sim.pos[2] == 0.0
+
+
+def test_a_landing_point_not_flown_at_once_is_forgotten():
+    r = Rig().airborne()
+    assert r.nav.land([30.0, 0.0, 0.0]) == (True, "")
+    r.mode("LOITER")  # another mode entered first: the point was for a LAND entry
+    r.run(1)
+    r.mode("LAND")
+    r.run(30)
+    assert math.hypot(r.sim.pos[0], r.sim.pos[1]) < 1.5  # landed where it was, not 30 m north
+
+
 def test_wing_loiter_flies_the_speed_change_speed_asked():
     r = Rig("fixed_wing")
     r.run(0.2)

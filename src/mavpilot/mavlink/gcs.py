@@ -237,7 +237,10 @@ class GcsInterface:
         ok, reason = self.ap.land_at(point)
         if not ok:
             return DENIED, reason
-        return self._mode("LAND")
+        result = self._mode("LAND")
+        if result[0] != ACCEPTED:
+            self.ap.land_at(None)  # not landing now: the point must not wait for a later LAND
+        return result
 
     def _cmd_rtl(self, req):
         return self._mode("RTL")

@@ -37,11 +37,15 @@ class Lander:
         self._still_since_us: int | None = None
         self._descended = False
 
-    def start(self, state: VehicleState, point: np.ndarray | None = None) -> None:
-        self.point = np.array(self.f.stop_point(state) if point is None else point, dtype=float)
+    def reset(self) -> None:
+        """Forget the last landing: nothing touched down (before an approach, a new landing)."""
         self.landed = False
         self._still_since_us = None
         self._descended = False
+
+    def start(self, state: VehicleState, point: np.ndarray | None = None) -> None:
+        self.point = np.array(self.f.stop_point(state) if point is None else point, dtype=float)
+        self.reset()
         self.f.reset(state)
         if not self.heli:
             self.f.land_start(state, point)

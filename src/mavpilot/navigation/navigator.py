@@ -212,8 +212,10 @@ class Navigator:
         return True, ""
 
     def land(self, pos_ned_m=None) -> tuple[bool, str]:
-        """Landing point for the next LAND entry (NAV_LAND's lat/lon; down ignored); None: where
-        LAND starts. The helicopter flies there at its altitude first, then descends."""
+        """Landing point (NAV_LAND's lat/lon; down ignored) for the LAND entry that follows, or
+        at once when LAND is flying; None: where LAND starts. The helicopter flies there at its
+        altitude first, then descends. A point not used by the next entry (another mode, a
+        disarm) is forgotten."""
         if pos_ned_m is None:
             self._land_pt = None
             return True, ""
@@ -223,7 +225,19 @@ class Navigator:
         if math.hypot(pt[0], pt[1]) > self.p["NAV_GUID_MAX_M"]:
             return False, f"landing point {math.hypot(pt[0], pt[1]):.0f} m from home > NAV_GUID_MAX_M"
         self._land_pt = pt
+        if self._armed and self._nav == NavMode.LAND and self._state is not None:
+            self._plan_land(self._state)  # already landing: go to the new point
         return True, ""
+
+    def _plan_land(self, state: VehicleState) -> None:
+        """Start LAND on the stored point: over it first when it is away (helicopter), else descend."""
+        pt, self._land_pt, self._land_approach = self._land_pt, None, None
+        if self.heli and pt is not None and math.hypot(*(pt[:2] - state.pos_ned_m[:2])) > self.p["NAV_WP_RAD_M"]:
+            self._land_approach = np.array([pt[0], pt[1], state.pos_ned_m[2]])
+            self.lander.reset()  # an earlier landing's touchdown must not count during the approach
+            self.f.reset(state)
+        else:
+            self.lander.start(state, pt)
 
     def change_speed(self, speed_m_s: float, t_us: int = 0) -> tuple[bool, str]:
         """DO_CHANGE_SPEED: horizontal speed (heli) or airspeed (wing); -1 or 0: default."""
@@ -266,6 +280,7 @@ class Navigator:
         pos_ok = status.control_mode.position and bool(np.all(np.isfinite(state.pos_ned_m)))
         if not status.armed:
             self._armed = False
+            self._land_pt = self._land_approach = None  # a landing point is for this flight only
             self.f.reset(state)
             self._capture_alt_heading(state)
             if status.custom_mode != self._mode or status.nav_mode == NavMode.MISSION:
@@ -313,6 +328,8 @@ class Navigator:
         pos = np.array(state.pos_ned_m, dtype=float)
         self._hold_pt = self.f.stop_point(state) if np.all(np.isfinite(pos)) else None
         self._g_kind = "hold"
+        if status.mode_name != "LAND":
+            self._land_pt = self._land_approach = None  # NAV_LAND's point was for a LAND entry
         if status.mode_name == "CIRCLE":
             r = self.p["NAV_CIRC_RAD_M"]
             d = self.p["NAV_CIRC_DIR"]
@@ -323,12 +340,7 @@ class Navigator:
             self.f.reset(state)
             self.f.orbit_start(state, self._hold_pt, r, d)
         elif status.mode_name == "LAND":
-            pt, self._land_pt, self._land_approach = self._land_pt, None, None
-            if self.heli and pt is not None and math.hypot(*(pt[:2] - state.pos_ned_m[:2])) > self.p["NAV_WP_RAD_M"]:
-                self._land_approach = np.array([pt[0], pt[1], state.pos_ned_m[2]])  # over it first
-                self.f.reset(state)
-            else:
-                self.lander.start(state, pt)
+            self._plan_land(state)
         elif status.mode_name == "RTL":
             self.returner.start(state)
         elif status.mode_name == "TAKEOFF":
@@ -384,6 +396,9 @@ class Navigator:
             speed = self.p["NAV_CIRC_M_S"] if self.heli else self._speed
             return self.f.orbit(t_us, dt, state, speed), AttitudeSetpoint(t_us)
         if nav == NavMode.LAND:
+            if self._land_approach is not None and not pos_ok:  # position lost on the way: land here
+                self._land_approach = None
+                self.lander.start(state, None)
             if self._land_approach is not None:
                 if not self.f.reached(state, self._land_approach, self.p["NAV_WP_RAD_M"]):
                     return self.f.goto(t_us, dt, state, self._land_approach, self._speed), AttitudeSetpoint(t_us)
@@ -450,7 +465,7 @@ class Navigator:
             nav == NavMode.LAND
             or (nav == NavMode.RTL and self.returner.phase == Returner.LAND)
             or (mission and self.exec.landing))
-        landed = landing and self.lander.landed
+        landed = landing and self.lander.landed and self._land_approach is None
         climbing = (nav == NavMode.TAKEOFF or (nav == NavMode.GUIDED and self._g_kind == "takeoff")
                     or (mission and self.exec.taking_off))
         taking_off = bool(status.armed and climbing and not self.climber.complete)
