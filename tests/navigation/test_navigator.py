@@ -37,9 +37,12 @@ class HeliMass:
             return
         sp, cm = out.trajectory, status.control_mode
         cmd = np.zeros(3)
+        climb = out.attitude.climb_rate_m_s
         for i in range(3):
             p, v = sp.pos_ned_m[i], sp.vel_ned_m_s[i]
-            if math.isfinite(p) and (cm.position or (i == 2 and cm.altitude)):
+            if i == 2 and not cm.velocity and cm.altitude and math.isfinite(climb):
+                cmd[i] = -climb  # attitude-only with a baro climb rate, as the helicopter laws fly it
+            elif math.isfinite(p) and (cm.position or (i == 2 and cm.altitude)):
                 cmd[i] = (v if math.isfinite(v) else 0.0) + 1.0 * (p - self.pos[i])
             elif math.isfinite(v) and (cm.velocity or (i == 2 and cm.altitude)):
                 cmd[i] = v
@@ -336,6 +339,20 @@ def test_a_landing_point_not_flown_at_once_is_forgotten():
     r.mode("LAND")
     r.run(30)
     assert math.hypot(r.sim.pos[0], r.sim.pos[1]) < 1.5  # landed where it was, not 30 m north
+
+
+def test_wing_guided_target_without_altitude_keeps_its_altitude_and_velocity_is_refused():
+    r = Rig("fixed_wing")
+    r.run(0.2).mode("GUIDED")
+    r.arm()
+    r.run(1)
+    alt = r.sim.pos[2]
+    assert r.nav.set_guided_target([500.0, 0.0, math.nan], None, t_us=r.t_us) == (True, "")
+    r.run(5)
+    assert r.out.trajectory.pos_ned_m[0] == 500.0
+    assert r.out.trajectory.pos_ned_m[2] == pytest.approx(alt, abs=1.0)
+    ok, why = r.nav.set_guided_target([500.0, 0.0, -60.0], [5.0, 0.0, 0.0], t_us=r.t_us)
+    assert not ok and "position targets only" in why
 
 
 def test_wing_loiter_flies_the_speed_change_speed_asked():

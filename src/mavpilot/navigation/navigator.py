@@ -149,8 +149,12 @@ class Navigator:
         if not has_pos.any() and not has_vel.any() and not math.isfinite(yaw_rad) \
                 and not math.isfinite(yaw_rate_rad_s):
             return False, "guided target commands nothing"
-        if not self.heli and not has_pos[:2].all():
-            return False, "the wing takes guided position targets only"
+        if not self.heli:
+            if not has_pos[:2].all() or has_vel.any():
+                return False, "the wing takes guided position targets only"
+            if not has_pos[2]:  # altitude not given: keep the one the wing is at
+                pos[2] = self._ref_point()[2]
+                has_pos = np.isfinite(pos)
         ref = self._ref_point()
         if has_pos.all() and not has_vel.any():
             self._g_kind, self._g_pos, self._g_vel = "goto", pos, NAN3
@@ -376,8 +380,9 @@ class Navigator:
             if self.heli:
                 sp = TrajectorySetpoint(t_us, np.array([math.nan, math.nan, self._alt_down]),
                                         np.array([math.nan, math.nan, 0.0]), self._heading)
+                # The law flies ALT_HOLD attitude-only: it takes the stick's climb rate (0: hold).
                 return sp, AttitudeSetpoint(t_us, att.roll_rad, att.pitch_rad, self._heading,
-                                            climb_rate_m_s=0.0)
+                                            climb_rate_m_s=climb if math.isfinite(climb) else 0.0)
             return self.f.heading_alt(t_us, self._heading, self._alt_down), AttitudeSetpoint(t_us)
         if nav == NavMode.GUIDED and self._g_kind == "attitude":  # closes no position loop
             sp = self._guided(t_us, dt, state)  # (or, timed out, becomes a hold)
