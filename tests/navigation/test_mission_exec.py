@@ -334,3 +334,20 @@ def test_wing_nav_land_touches_down_gently_then_the_commander_disarms():
     assert armed_after.index(False) * dt_s < 20.0
     assert ap.nav.mission_state == st.MISSION_COMPLETE
     assert max_alt_after == 0.0  # it never climbed away
+
+
+def test_the_reported_current_item_outside_auto_is_where_auto_resumes():
+    # GIVEN a mission flown in AUTO past its first waypoints, WHEN another mode takes over
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=10.0), item(ms.NAV_WAYPOINT, 30, 0),
+              item(ms.NAV_WAYPOINT, 30, 30), item(ms.NAV_WAYPOINT, 0, 30)])
+    a.run(40)
+    flying = a.out.mission_seq
+    assert flying >= 3
+    assert a.cmdr.request_mode(a.cmdr.modes.number("LOITER"), a.t_us)[0] == 0
+    a.run(1)
+    # THEN the navigator still reports the item AUTO resumes at (MISSION_CURRENT), not seq 1
+    assert a.out.mission_seq == flying
+    # and a set-current while outside AUTO is reported at once
+    a.mission.set_current(2)
+    a.run(0.2)
+    assert a.out.mission_seq == 2

@@ -136,9 +136,7 @@ class Telemetry:
         # mission_mode (common.xml MISSION_CURRENT): 1 flying it (AUTO), 2 suspended
         # (a mission is stored, another mode flies), 0 no mission.
         in_auto = self.ap.status is not None and self.ap.status.mode_name == "AUTO"
-        # Outside AUTO the executor does not follow uploads and set-current: the stored
-        # current item is what AUTO will fly (and what the mission download marks current).
-        seq = nav.mission_seq if nav is not None and in_auto else mission.current_seq
+        seq = nav.mission_seq if nav is not None else mission.current_seq  # what AUTO flies next
         state = nav.mission_state if nav is not None else 0
         mode = 0 if n == 0 else (1 if in_auto else 2)
         return ms_svc.mission_current_msg(seq, total, state, mode)

@@ -59,6 +59,12 @@ class MissionExecutor:
         self._ended_landed = False
 
     # -- control from the navigator ------------------------------------------
+    @property
+    def current_seq(self) -> int:
+        """The item AUTO flies next: its own progress, or the stored current item when an
+        upload or set-current came since the executor last looked (outside AUTO)."""
+        return self.seq if self.mission.version == self._version else self.mission.current_seq
+
     def mission_state(self) -> int:
         if len(self.mission) == 0:
             return st.MISSION_NO_MISSION

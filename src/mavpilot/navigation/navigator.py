@@ -477,7 +477,7 @@ class Navigator:
         done, self.climber.just_completed = self.climber.just_completed, False
         mode_req, self.exec.mode_request = (self.exec.mode_request if mission else None), None
         return NavOutput(
-            trajectory=sp, attitude=att, mission_seq=self.exec.seq,
+            trajectory=sp, attitude=att, mission_seq=self.exec.current_seq,
             mission_state=self.exec.mission_state(), reached=tuple(self.exec.reached) if mission else (),
             landed=bool(landed), landing=bool(landing and not landed), taking_off=taking_off,
             takeoff_complete=done, mode_request=mode_req,
