@@ -154,6 +154,12 @@ def test_an_accepted_request_repeated_after_forget_duplicates_runs_again(svc):
     clock.t_us = 200_000
     s.handle_COMMAND_LONG(long(176, 1, 4), GCS)
     assert calls == [0, 200_000]
+    # a MAVSDK retry (higher confirmation) of what was accepted is still a retransmission,
+    # even after the state it changed (MISSION_START must not restart the mission)
+    s.forget_duplicates()
+    clock.t_us = 50_000_000
+    s.handle_COMMAND_LONG(long(176, 1, 4, confirmation=1), GCS)
+    assert calls == [0, 200_000]
 
 
 def test_higher_confirmation_is_a_retransmission_even_after_the_window(svc):

@@ -18,9 +18,10 @@ not executed again when it comes within ``dup_window_us`` of simulation
 time, or when its COMMAND_LONG ``confirmation`` counter is higher than the
 one already seen (a retransmission; this also covers a sped-up SITL, where
 0.5 s of wall time is many seconds of simulation time). Only accepted (or in
-progress) requests are remembered, and :meth:`CommandService.forget_duplicates`
-forgets them when the vehicle's mode or arming changes: a repeat after a
-refusal or a state change is a new request.
+progress) requests are remembered, and after the vehicle's mode or arming
+changed (:meth:`CommandService.forget_duplicates`) only a higher
+``confirmation`` still marks a retransmission: a repeat after a refusal or a
+state change is a new request.
 
 NaN parameters mean "unchanged / use the default" (common.xml); which
 parameters of each command must be finite is in :data:`COMMANDS`.
@@ -222,6 +223,7 @@ class _Seen:
     reason: str
     t_first_us: int
     confirmation: int
+    epoch: int  # CommandService's state epoch when it ran (see forget_duplicates)
 
 
 def _param_key(values) -> tuple:
@@ -261,6 +263,7 @@ class CommandService:
         self.dup_window_us = int(dup_window_us)
         self._handlers: dict[int, tuple[Handler, CommandSpec | None]] = {}
         self._seen: OrderedDict[tuple, _Seen] = OrderedDict()
+        self._epoch = 0
         self.executed = 0  # handler calls (duplicates and refusals excluded)
         self.duplicates = 0
 
@@ -313,7 +316,7 @@ class CommandService:
         key = (req.is_int, req.frame, req.x, req.y, _param_key(req.params))
         seen = self._seen.get(who)
         if seen is not None and seen.key == key and (
-                req.t_us - seen.t_first_us <= self.dup_window_us
+                (seen.epoch == self._epoch and req.t_us - seen.t_first_us <= self.dup_window_us)
                 or req.confirmation > seen.confirmation):
             seen.confirmation = max(seen.confirmation, req.confirmation)
             self.duplicates += 1
@@ -321,7 +324,7 @@ class CommandService:
             return
         result, reason = self._execute(req)
         if result in (ACCEPTED, IN_PROGRESS):
-            self._seen[who] = _Seen(key, result, reason, req.t_us, req.confirmation)
+            self._seen[who] = _Seen(key, result, reason, req.t_us, req.confirmation, self._epoch)
             self._seen.move_to_end(who)
             while len(self._seen) > _MAX_CACHE:
                 self._seen.popitem(last=False)
@@ -332,8 +335,9 @@ class CommandService:
             self._text.send(WARNING, reason, to=src)
 
     def forget_duplicates(self) -> None:
-        """Treat the next request of every command as new (the vehicle's state changed)."""
-        self._seen.clear()
+        """The vehicle's state changed: a repeat with the same ``confirmation`` is a new request
+        from now on (a higher one is still a retransmission of what was accepted)."""
+        self._epoch += 1
 
     def _execute(self, req: CommandRequest) -> tuple[int, str]:
         entry = self._handlers.get(req.command)
