@@ -201,8 +201,6 @@ def test_nan_in_required_param_is_denied_with_reason(svc):
     (400, (2.0,), C.DENIED),                 # arm p1 must be 0 or 1
     (176, (1.0, NAN), C.DENIED),             # set mode without a mode number
     (176, (1.0, 4.0, NAN), C.ACCEPTED),      # p3 NaN: no sub-mode, fine
-    (178, (1.0, NAN), C.DENIED),             # change speed without a speed
-    (178, (7.0, 5.0), C.DENIED),             # unknown speed type
     (22, (NAN,) * 7, C.ACCEPTED),            # takeoff: all NaN = defaults
     (511, (1e9, 1000.0), C.DENIED),          # message id beyond 24 bits
 ])

@@ -282,6 +282,10 @@ def test_change_speed_takes_no_change_and_default_and_refuses_climb_rates(bench)
     assert math.isnan(nav._speed)
     assert _ack(bench, M.MAV_CMD_DO_CHANGE_SPEED, 2, 0.5, -1) == M.MAV_RESULT_UNSUPPORTED  # a climb rate
     assert math.isnan(nav._speed)
+    assert _ack(bench, M.MAV_CMD_DO_CHANGE_SPEED, math.nan, 4.0, -1) == M.MAV_RESULT_ACCEPTED  # NaN type
+    assert nav._speed == 4.0
+    assert _ack(bench, M.MAV_CMD_DO_CHANGE_SPEED, 1, math.nan, -1) == M.MAV_RESULT_ACCEPTED  # NaN: no change
+    assert nav._speed == 4.0
 
 
 def test_mission_current_outside_auto_is_the_stored_current_item(bench):

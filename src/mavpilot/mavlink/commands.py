@@ -193,10 +193,9 @@ COMMANDS: dict[int, CommandSpec] = {
         doc="p1 ground speed m/s (-1 or NaN = default); p2 bit 0 = switch to guided; "
             "p4 yaw deg (NaN = unchanged); x/y (INT32_MAX or NaN = current horizontal "
             "position); z altitude in the frame (NaN = current)."),
-    mavlink2.MAV_CMD_DO_CHANGE_SPEED: CommandSpec(
-        finite=(2,), ranges={1: (0.0, 3.0)},
-        doc="p1 speed type (0 air, 1 ground, 2 climb, 3 descent); p2 speed m/s (-1 = no change); "
-            "p3 throttle % (-1 or NaN = no change)."),
+    mavlink2.MAV_CMD_DO_CHANGE_SPEED: CommandSpec(  # the handler checks: NaN has meanings here
+        doc="p1 speed type (0 air, 1 ground, NaN = the vehicle's own; 2 climb / 3 descent unsupported); "
+            "p2 speed m/s (-1 or NaN = no change, -2 = default); p3 throttle % (ignored)."),
     mavlink2.MAV_CMD_MISSION_START: CommandSpec(
         doc="p1 first item (NaN = 0), p2 last item (NaN or 0 = last)."),
     mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL: CommandSpec(
