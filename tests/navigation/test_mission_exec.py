@@ -163,6 +163,23 @@ def test_do_change_speed_changes_commanded_speed():
     assert v1 == pytest.approx(3.0, abs=1e-6) and v2 == pytest.approx(5.0, abs=1e-6)
 
 
+@pytest.mark.parametrize("kind, value, want", [
+    (2, 0.5, 3.0),    # a climb rate: not the horizontal speed (stays the default 3 m/s)
+    (1, -1.0, 3.0),   # no change
+    (1, 50.0, None),  # above NAV_SPEED_MAX: clamped to it
+])
+def test_do_change_speed_items_follow_the_commands_rules(kind, value, want):
+    a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5),
+              item(ms.DO_CHANGE_SPEED, param1=kind, param2=value, frame=ms.FRAME_MISSION),
+              item(ms.NAV_WAYPOINT, 200, 0, alt=5)])
+    a.run(40)
+    v = max(math.hypot(*o.trajectory.vel_ned_m_s[:2]) for o in a.outs if o.mission_seq == 3)
+    if want is None:  # accelerating at NAV_ACCEL_M_S2 toward NAV_SPEED_MAX, never beyond it
+        assert 5.0 < v <= a.p["NAV_SPEED_MAX"] + 1e-9
+    else:
+        assert v == pytest.approx(want, abs=1e-6)
+
+
 def test_mission_pauses_on_mode_change_and_resumes_item():
     a = Auto([HOME_ITEM, item(ms.NAV_TAKEOFF, alt=5), item(ms.NAV_WAYPOINT, 60, 0, alt=5),
               item(ms.NAV_WAYPOINT, 0, 0, alt=5)])

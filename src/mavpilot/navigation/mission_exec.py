@@ -187,8 +187,16 @@ class MissionExecutor:
     def _do(self, item: ms.MissionItem) -> bool:
         """Execute a DO item; False when it cannot advance this tick."""
         if item.command == ms.DO_CHANGE_SPEED:
-            if math.isfinite(item.param2) and item.param2 > 0:
-                self.speed = float(item.param2)
+            # As the command: type 0 air / 1 ground speed (2 / 3 climb / descent rates are the
+            # NAV_ parameters' job); -1 no change, -2 the default; clamped to the vehicle's range.
+            kind, v = item.param1, item.param2
+            if kind in (0.0, 1.0) and math.isfinite(v):
+                if v == -2.0:
+                    self.speed = math.nan
+                elif v > 0.0:
+                    p = self.p
+                    lo, hi = (0.1, p["NAV_SPEED_MAX"]) if self.heli else (p["NAV_ASPD_MIN"], p["NAV_ASPD_MAX"])
+                    self.speed = min(max(float(v), lo), hi)
         elif item.command == ms.DO_SET_MODE:
             flags = int(item.param1) if math.isfinite(item.param1) else 0
             if flags & ms.MODE_FLAG_CUSTOM and math.isfinite(item.param2) and item.param2 >= 0:
