@@ -233,6 +233,10 @@ class Autopilot:
     def attitude_target(self, sp: AttitudeSetpoint) -> tuple[bool, str]:
         return self._nav_request(self.navigator.set_attitude_target, sp)
 
+    def speed_range_m_s(self) -> tuple[float, float]:
+        """The speeds change_speed accepts (m/s: horizontal for the helicopter, air for the wing)."""
+        return self.navigator.speed_range_m_s()
+
     def land_at(self, pos_ned_m=None) -> tuple[bool, str]:
         """Where the next LAND touches down (NAV_LAND's lat/lon as NED m); None: where it starts."""
         return self._nav_request(self.navigator.land, pos_ned_m)

@@ -216,11 +216,13 @@ class Placement:
                 f" (spin-wait {self.spin_wait})")
 
 
-def running_instances(span: int = 500) -> set[int]:
-    """Instances below ``span`` whose simulator port (``SIM_PORT_BASE`` + N) is bound: SITLs running here."""
+def running_instances(span: int = 1001) -> set[int]:
+    """Instances below ``span`` whose simulator port (``SIM_PORT_BASE`` + N) is listening: SITLs running here."""
     out = set()
     for n in range(span):
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            # As the plant binds: a port in TIME_WAIT after a SITL stopped is free, a listening one not.
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             try:
                 s.bind(("127.0.0.1", SIM_PORT_BASE + n))
             except OSError:

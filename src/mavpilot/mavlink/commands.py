@@ -190,7 +190,7 @@ COMMANDS: dict[int, CommandSpec] = {
         doc="p5/p6 lat/lon (NaN or 0 = land here); p4 yaw deg (NaN = current)."),
     mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH: CommandSpec(doc="no parameters."),
     mavlink2.MAV_CMD_DO_REPOSITION: CommandSpec(
-        doc="p1 ground speed m/s (-1 or NaN = default); p2 bit 0 = switch to guided; "
+        doc="p1 ground speed m/s (-1 or NaN = keep the one in use); p2 bit 0 = switch to guided; "
             "p4 yaw deg (NaN = unchanged); x/y (INT32_MAX or NaN = current horizontal "
             "position); z altitude in the frame (NaN = current)."),
     mavlink2.MAV_CMD_DO_CHANGE_SPEED: CommandSpec(  # the handler checks: NaN has meanings here

@@ -257,14 +257,17 @@ class GcsInterface:
             ned[2] = (self.ap.home.alt_m - alt) if frame in GLOBAL_FRAMES else -alt
         else:
             ned[2] = self.ap.state.pos_ned_m[2] if self.ap.state is not None else 0.0
+        speed = value_or(req, 1, -1.0)  # p1 ground speed; -1 / NaN: keep the one in use
+        lo, hi = self.ap.speed_range_m_s()
+        if speed > 0 and not lo <= speed <= hi:  # before any mode change
+            raise CommandDenied(f"DO_REPOSITION speed {speed:g} m/s outside [{lo:g}, {hi:g}]")
         if self.ap.status is None or self.ap.status.mode_name != "GUIDED":
             if not int(value_or(req, 2, 0.0)) & _M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
                 return DENIED, "DO_REPOSITION outside GUIDED without the change-mode flag"
             result = self._mode("GUIDED")
             if result[0] != ACCEPTED:
                 return result
-        speed = value_or(req, 1, -1.0)
-        if speed > 0:  # p1 ground speed (-1 / NaN: keep the one in use)
+        if speed > 0:
             result = self._result(self.ap.change_speed(speed))
             if result[0] != ACCEPTED:
                 return result

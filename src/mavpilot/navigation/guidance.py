@@ -118,6 +118,11 @@ def horiz_dist_m(a: np.ndarray, b: np.ndarray) -> float:
     return math.hypot(float(a[0] - b[0]), float(a[1] - b[1]))
 
 
+def speed_range_m_s(params, heli: bool) -> tuple[float, float]:
+    """(lo, hi) a speed change may ask: horizontal m/s (helicopter), airspeed m/s (wing)."""
+    return (0.1, params["NAV_SPEED_MAX"]) if heli else (params["NAV_ASPD_MIN"], params["NAV_ASPD_MAX"])
+
+
 def stop_point_ned(pos_ned_m: np.ndarray, vel_ned_m_s: np.ndarray, decel_m_s2: float) -> np.ndarray:
     """Where the vehicle comes to rest braking at ``decel_m_s2`` (per axis, v|v|/2a)."""
     v = np.nan_to_num(np.asarray(vel_ned_m_s, dtype=float))

@@ -30,6 +30,7 @@ from mavpilot.commander import status as st
 from mavpilot.navigation import mission as ms
 from mavpilot.navigation.flight_tasks import Climber, Lander, Returner
 from mavpilot.navigation.geodesy import GeoOrigin, lla_to_ned
+from mavpilot.navigation.guidance import speed_range_m_s
 from mavpilot.params import ParamStore
 from mavpilot.topics import AttitudeSetpoint, VehicleState
 
@@ -194,8 +195,7 @@ class MissionExecutor:
                 if v == -2.0:
                     self.speed = math.nan
                 elif v > 0.0:
-                    p = self.p
-                    lo, hi = (0.1, p["NAV_SPEED_MAX"]) if self.heli else (p["NAV_ASPD_MIN"], p["NAV_ASPD_MAX"])
+                    lo, hi = speed_range_m_s(self.p, self.heli)
                     self.speed = min(max(float(v), lo), hi)
         elif item.command == ms.DO_SET_MODE:
             flags = int(item.param1) if math.isfinite(item.param1) else 0

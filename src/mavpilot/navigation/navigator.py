@@ -32,7 +32,7 @@ import numpy as np
 from mavpilot.commander import status as st
 from mavpilot.commander.status import CommanderStatus, NavMode, NavStatus
 from mavpilot.navigation.geodesy import GeoOrigin
-from mavpilot.navigation.guidance import HeliFlyer, param_defs
+from mavpilot.navigation.guidance import HeliFlyer, param_defs, speed_range_m_s
 from mavpilot.navigation.wing_guidance import WingFlyer
 from mavpilot.navigation.mission import Mission
 from mavpilot.navigation.flight_tasks import Climber, Lander, Returner
@@ -243,14 +243,18 @@ class Navigator:
         else:
             self.lander.start(state, pt)
 
+    def speed_range_m_s(self) -> tuple[float, float]:
+        """(lo, hi) of :meth:`change_speed`: horizontal m/s (heli), airspeed m/s (wing)."""
+        return speed_range_m_s(self.p, self.heli)
+
     def change_speed(self, speed_m_s: float, t_us: int = 0) -> tuple[bool, str]:
-        """DO_CHANGE_SPEED: horizontal speed (heli) or airspeed (wing); -1 or 0: default."""
+        """DO_CHANGE_SPEED: horizontal speed (heli) or airspeed (wing); 0 or below: the default."""
         if not math.isfinite(speed_m_s):
             return False, "speed is not finite"
         if speed_m_s <= 0:
             self._speed = self.exec.speed = math.nan
             return True, ""
-        lo, hi = (0.1, self.p["NAV_SPEED_MAX"]) if self.heli else (self.p["NAV_ASPD_MIN"], self.p["NAV_ASPD_MAX"])
+        lo, hi = self.speed_range_m_s()
         if not lo <= speed_m_s <= hi:
             return False, f"speed {speed_m_s:g} m/s outside [{lo:g}, {hi:g}]"
         self._speed = self.exec.speed = float(speed_m_s)
