@@ -3,7 +3,7 @@
 Real plant, sensors with noise, estimator, commander, navigator and law, in
 process; the flight log is read back by the sysid pipeline. The helicopter's
 "own parameters" are the reference file's: the cascaded law's reduced
-[phi theta p q] model (heli_common's residualisation of A, B) and its yaw
+[phi theta p q] model (heli_design's residualisation of A, B) and its yaw
 model [r, r_fb] / d_ped (poles, DC gain).
 """
 

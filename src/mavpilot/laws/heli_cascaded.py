@@ -3,7 +3,7 @@
 Inner loop (``HCAS_RATE_HZ``, 50 Hz): coupled roll/pitch discrete LQR with
 tracking, ``[d_lat, d_lon] = F [phi, theta, p, q] + G [phi_ref, theta_ref]``,
 designed on the residualised second-order servo-to-attitude model
-(:mod:`mavpilot.laws.heli_common` documents the derivation). Yaw:
+(:mod:`mavpilot.laws.heli_design` documents the derivation). Yaw:
 ``d_ped = k_psi (psi - psi_ref) + k_r r + k_fb r_fb_hat - d_hat / Nped``,
 the gains placing the seed's -4.7765 +/- 1.5482j (plus a third pole), the
 gyro state ``r_fb`` and (an addition, ``HCAS_YAW_DOB``; 0 = the seed law)

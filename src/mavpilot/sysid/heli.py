@@ -6,7 +6,7 @@ the roll response is dominated by the coupled body/flapping mode (about
 24 rad/s on the reference model), so a bare second-order attitude model fits
 poorly; the rate/flapping pairs below do fit, and the cascaded law's reduced
 model is then *derived* from the updated 11-state matrices exactly as
-:mod:`mavpilot.laws.heli_common` derives it (residualising a_s, b_s).
+:mod:`mavpilot.laws.heli_design` derives it (residualising a_s, b_s).
 
 Axis models (entries of the 11-state A, B; ``fixed`` = taken from the base
 vehicle file, because a single-output fit cannot separate them):
@@ -141,7 +141,7 @@ def apply(fits, A, B, si, ii) -> tuple[np.ndarray, np.ndarray, list[str]]:
 
 
 def reduced_attitude(A, B, si, ii) -> tuple[np.ndarray, np.ndarray]:
-    """The cascaded law's reduced [phi, theta, p, q] model (same call as heli_common)."""
+    """The cascaded law's reduced [phi, theta, p, q] model (same call as heli_design)."""
     from mavpilot.control import statespace as ss
 
     slow = [si["phi"], si["theta"], si["p"], si["q"]]
@@ -182,7 +182,7 @@ def fit_full(datasets, rate_hz: float, A, B, si, ii, axes=("roll", "pitch", "yaw
     """Fit the identified entries of ``axes`` in the full 11-state model to MIMO frequency responses.
 
     ``datasets`` are ``(u, y)`` pairs with ``u`` = all four inputs (INPUTS
-    order of :mod:`mavpilot.laws.heli_common`) and ``y`` = the measured
+    order of :mod:`mavpilot.laws.heli_design`) and ``y`` = the measured
     ``p, q, r, w`` (trim removed); together they must excite every input
     (one sweep per channel). Each axis's pair in :data:`PAIRS` is fitted
     with the full model structure (couplings and translational terms kept
