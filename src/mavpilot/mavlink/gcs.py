@@ -279,6 +279,8 @@ class GcsInterface:
         # param2 speed, -1 no change, -2 back to the default. Climb and descent rates are
         # the NAV_ parameters' job here: refused, not applied as a horizontal speed.
         kind = value_or(req, 1, 0.0 if self.ap.kind == "fixed_wing" else 1.0)
+        if kind not in (0.0, 1.0, 2.0, 3.0):
+            raise CommandDenied(f"DO_CHANGE_SPEED speed type {kind:g} is not one of 0..3")
         if kind not in (0.0, 1.0):
             return UNSUPPORTED, f"DO_CHANGE_SPEED speed type {kind:g}: only air (0) and ground (1) speed"
         speed = req.p2
