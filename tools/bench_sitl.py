@@ -276,7 +276,7 @@ def switch_round_trip_us(n: int = 5000, mode: str = "block") -> float:
     import socket
 
     from mavpilot.mavlink.spin_wait import SpinWait
-    from mavpilot.sitl_launcher import SPIN_WAIT_TRIES
+    from mavpilot.cpu_placement import SPIN_WAIT_TRIES
 
     ls = socket.socket()
     ls.bind(("127.0.0.1", 0))
