@@ -53,6 +53,11 @@ _ATTITUDE_TARGET_MODES = {"helicopter": frozenset({"GUIDED", "STABILIZE", "ALT_H
                           "fixed_wing": frozenset({"MANUAL"})}
 
 
+def _lat_lon_ok(lat: float, lon: float) -> bool:
+    """Degrees within -90..90 and -180..180 (NaN is not)."""
+    return -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0
+
+
 def _ignored(bits: int) -> np.ndarray:
     """x, y, z ignore flags from the low three bits of a POSITION_TARGET_TYPEMASK (shifted)."""
     return np.array((bits & 1, bits & 2, bits & 4), bool)
@@ -231,7 +236,7 @@ class GcsInterface:
         lat, lon, _ = global_position(req)
         point = None  # no position (NaN, or 0/0 as MAVSDK and MAVProxy send): land here
         if math.isfinite(lat) and math.isfinite(lon):
-            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            if not _lat_lon_ok(lat, lon):
                 raise CommandDenied(f"NAV_LAND position {lat:g}, {lon:g} is out of range")
             point = lla_to_ned(lat, lon, 0.0, self.ap.home)
         ok, reason = self.ap.land_at(point)
@@ -249,7 +254,7 @@ class GcsInterface:
         lat, lon, alt = global_position(req)
         if not (math.isfinite(lat) and math.isfinite(lon)):
             raise CommandDenied("DO_REPOSITION needs a latitude and longitude")
-        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        if not _lat_lon_ok(lat, lon):
             raise CommandDenied(f"DO_REPOSITION position {lat:g}, {lon:g} is out of range")
         ned = lla_to_ned(lat, lon, 0.0, self.ap.home)
         if math.isfinite(alt):
@@ -381,7 +386,7 @@ class GcsInterface:
             self.setpoints_ignored += 1
             return
         lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
-        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        if not _lat_lon_ok(lat, lon):
             self.setpoints_ignored += 1
             return
         pos = lla_to_ned(lat, lon, 0.0, self.ap.home)

@@ -85,13 +85,8 @@ class Lander:
         # A hovering vehicle lags the descending reference before it starts to sink:
         # "stopped while lagging" means ground only after it has been seen descending.
         self._descended = self._descended or vz > p["NAV_LDET_VZ"]
-        if state.on_ground or (still and ((lagging and self._descended) or alt < p["NAV_LDET_ALT_M"])):
-            if self._still_since_us is None:
-                self._still_since_us = t_us
-            if state.on_ground or (t_us - self._still_since_us) * 1e-6 >= p["NAV_LDET_S"]:
-                self.landed = True
-        else:
-            self._still_since_us = None
+        touched = state.on_ground or (still and ((lagging and self._descended) or alt < p["NAV_LDET_ALT_M"]))
+        self._detect(t_us, touched, 0.0 if state.on_ground else p["NAV_LDET_S"])  # skids down: at once
         return sp, att
 
     def _detect(self, t_us: int, touched: bool, for_s: float) -> None:

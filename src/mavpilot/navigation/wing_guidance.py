@@ -138,7 +138,6 @@ class WingFlyer:
         self._orbit_dir = 1.0
         self._last_bearing = math.nan
         self.swept_rad = 0.0
-        self._glide_alt_m = math.inf
         self._leg: tuple[np.ndarray, np.ndarray] | None = None
         self.roll_ff_rad = 0.0
         self.lat_accel_m_s2 = 0.0
@@ -148,7 +147,6 @@ class WingFlyer:
     def reset(self, state: VehicleState, pos_ned_m: np.ndarray | None = None) -> None:
         """Restart guidance from the vehicle; the landing approach in progress is kept."""
         self._last_bearing = math.nan
-        self._glide_alt_m = math.inf
         self._leg = None
         self._climb_line = None  # the next climb-out captures its line afresh
 
@@ -178,9 +176,12 @@ class WingFlyer:
     def _l1_m(self, vel: np.ndarray) -> float:
         return l1_distance_m(float(np.hypot(*vel)), self.p["NAV_L1_PERIOD"])
 
-    def _pursue(self, state: VehicleState, aim: np.ndarray) -> None:
+    def _l1_leg(self, state: VehicleState, start_ned: np.ndarray, end_ned: np.ndarray) -> None:
+        """Feed-forward: the L1 law on the leg start -> end (the vehicle's position finite)."""
         vel = self._ground_vel(state)
-        self._set_accel(l1_accel_m_s2(state.pos_ned_m, vel, aim, self._l1_m(vel)))
+        l1 = self._l1_m(vel)
+        aim = l1_aim_point(state.pos_ned_m, start_ned, end_ned, l1)
+        self._set_accel(l1_accel_m_s2(state.pos_ned_m, vel, aim, l1))
 
     # -- primitives -------------------------------------------------------------
     def goto(self, t_us: int, dt: float, state: VehicleState, target: np.ndarray,
@@ -191,10 +192,7 @@ class WingFlyer:
             if self._leg is None or horiz_dist_m(self._leg[1], tgt) > 1e-3:
                 start = self._leg[1] if self._leg is not None else np.array(state.pos_ned_m, dtype=float)
                 self._leg = (start, tgt.copy())
-            vel = self._ground_vel(state)
-            l1 = self._l1_m(vel)
-            aim = l1_aim_point(state.pos_ned_m, self._leg[0], self._leg[1], l1)
-            self._set_accel(l1_accel_m_s2(state.pos_ned_m, vel, aim, l1))
+            self._l1_leg(state, *self._leg)
         else:
             self._set_accel(0.0)
         return self._sp(t_us, tgt, speed)
@@ -301,10 +299,7 @@ class WingFlyer:
         if not np.all(np.isfinite(state.pos_ned_m[:2])):
             self._set_accel(0.0)
             return
-        vel = self._ground_vel(state)
-        l1 = self._l1_m(vel)
-        aim = l1_aim_point(state.pos_ned_m, start_ned, end_ned, l1)
-        self._set_accel(l1_accel_m_s2(state.pos_ned_m, vel, aim, l1))
+        self._l1_leg(state, start_ned, end_ned)
 
     def heading_alt(self, t_us: int, heading_rad: float, down_m: float) -> TrajectorySetpoint:
         self._set_accel(0.0)
@@ -356,7 +351,6 @@ class WingFlyer:
             # Never above the altitude the final began at: a glide path, not a climb.
             path_alt = min(ground_alt_m + to_go_m * self.p["NAV_LAND_SLOPE"], a.top_alt_m)
             airspeed = speed
-        self._glide_alt_m = path_alt
         if math.isfinite(alt_m):
             ki = self.p["NAV_GLIDE_KI"]
             a.lead_int_m = clip_lead_m(a.lead_int_m + ki * (path_alt - alt_m) * dt)
