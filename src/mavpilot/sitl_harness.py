@@ -17,6 +17,7 @@ stops the launcher by PID (SIGTERM; it stops its children by PID too).
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import socket
@@ -196,6 +197,7 @@ class TruthListener:
         self.home: GeoOrigin | None = None
         self.sim_s = 0.0
         self.pos_ned = None
+        self.vel_ned_m_s = (math.nan, math.nan, math.nan)  # the plant's truth (SIM_STATE vn, ve, vd)
         self.track: list[np.ndarray] = []
         self.heartbeat = None
         self.reached: list[int] = []
@@ -217,6 +219,7 @@ class TruthListener:
                 self.home = GeoOrigin(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
             elif kind == "SIM_STATE" and self.home is not None:
                 self.pos_ned = sim_state_ned(msg, self.home)
+                self.vel_ned_m_s = (float(msg.vn), float(msg.ve), float(msg.vd))
                 self.track.append(self.pos_ned)
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 self.heartbeat = msg

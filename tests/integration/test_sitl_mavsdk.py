@@ -124,8 +124,10 @@ def test_heli_mavsdk_full_flight(flight):
     # RTL: climbs to NAV_RTL_ALT_M (15 m) and comes home; land over home from there.
     act.return_to_launch()
     truth.wait(lambda: FlightMode(tel.flight_mode()) == FlightMode.RETURN_TO_LAUNCH, 5.0, "RTL mode")
-    truth.wait(lambda: math.hypot(truth.pos_ned[0], truth.pos_ned[1]) < 1.5 and truth.height_m > 5.0,
-               60.0, "RTL back over home")
+    # Over home and settled (RTL brakes onto home): a LAND sent while still moving lands where
+    # the vehicle stops, up to a metre further on.
+    truth.wait(lambda: math.hypot(truth.pos_ned[0], truth.pos_ned[1]) < 1.5 and truth.height_m > 5.0
+               and math.hypot(*truth.vel_ned_m_s[:2]) < 0.3, 60.0, "RTL back over home, settled")
     act.land()
     truth.wait(lambda: not truth.armed, 90.0, "landed and disarmed")
     assert truth.height_m < 0.5, f"disarmed at {truth.height_m:.1f} m: {truth.texts[-8:]}"

@@ -349,4 +349,4 @@ def test_land_with_a_position_lands_there_and_an_unset_one_lands_here(bench):
     assert asked[0][0] == pytest.approx(20.0, abs=0.5) and abs(asked[0][1]) < 0.5
     bench.run(2.1)
     assert _ack(bench, M.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0) == M.MAV_RESULT_ACCEPTED  # 0/0: here
-    assert asked[-1] is None
+    assert len(asked) == 1  # no point asked for: LAND lands where it starts

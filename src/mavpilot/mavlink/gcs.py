@@ -234,16 +234,16 @@ class GcsInterface:
         if self.ap.kind == "fixed_wing":
             return UNSUPPORTED, "the wing lands by a mission ending in NAV_LAND"
         lat, lon, _ = global_position(req)
-        point = None  # no position (NaN, or 0/0 as MAVSDK and MAVProxy send): land here
-        if math.isfinite(lat) and math.isfinite(lon):
+        # No position (NaN, or 0/0 as MAVSDK and MAVProxy send): land here, as LAND does.
+        has_point = math.isfinite(lat) and math.isfinite(lon)
+        if has_point:
             if not _lat_lon_ok(lat, lon):
                 raise CommandDenied(f"NAV_LAND position {lat:g}, {lon:g} is out of range")
-            point = lla_to_ned(lat, lon, 0.0, self.ap.home)
-        ok, reason = self.ap.land_at(point)
-        if not ok:
-            return DENIED, reason
+            ok, reason = self.ap.land_at(lla_to_ned(lat, lon, 0.0, self.ap.home))
+            if not ok:
+                return DENIED, reason
         result = self._mode("LAND")
-        if result[0] != ACCEPTED:
+        if has_point and result[0] != ACCEPTED:
             self.ap.land_at(None)  # not landing now: the point must not wait for a later LAND
         return result
 
