@@ -5,9 +5,10 @@ its autopilot connects and sends a HEARTBEAT; from then on the plant sends,
 every control step, in one write: a HIL_GPS when one is due, BATTERY_STATUS
 at ``battery_rate_hz``, the HIL_SENSOR (whose ``time_usec`` is the simulation
 clock), so an autopilot that acts on HIL_SENSOR has already read everything
-its tick uses, and last the HIL_STATE_QUATERNION (truth) at
-``truth_rate_hz``: truth is only relayed to ground stations, so the
-autopilot answers the sensor sample before it decodes the truth.
+its tick uses, and last the HIL_STATE_QUATERNION (truth) of the step
+before at ``truth_rate_hz``: truth is only relayed to ground stations, so
+the autopilot answers the sensor sample before it decodes the truth, and
+the plant packs it after sending, while the autopilot computes.
 
 One process can serve a whole team on one clock: at each tick every vehicle
 whose step is due (helicopters at 50 Hz, wings at 30 Hz, on one integer
@@ -86,6 +87,7 @@ class VehicleEndpoint:
         self.listener: socket.socket | None = None
         self.k = 0  # steps done
         self.frame = b""  # the packed messages of step k, ready to send
+        self._truth_frame = b""  # HIL_STATE_QUATERNION of the last step sent, for the next frame
         self.controls = None  # latest actuator fields (free-run)
         self.unplug_requested = False  # set by the plant's SIGUSR1 (serial: simulated unplug)
         self.replug_requested = False  # SIGUSR2
@@ -183,12 +185,22 @@ class VehicleEndpoint:
             b = world.battery_reading()
             parts.append(w.message(hil.battery_to_msg(b.voltage_v, b.current_a, b.remaining_frac)))
         parts.append(w.sensor(imu))
-        if k % self.truth_every == 0:
-            parts.append(w.message(truth_to_msg(world.truth, world.home)))
+        if self._truth_frame:
+            parts.append(self._truth_frame)
         self.frame = b"".join(parts)
 
     def send(self) -> None:
+        """Send step ``k``'s frame, then do what the next frame needs but this one did not.
+
+        That work overlaps the autopilot's: the truth of step ``k`` (packed
+        now, it travels at the end of the next frame) and the world's
+        bookkeeping (:meth:`World.settle`).
+        """
         self.sock.sendall(self.frame)
+        world = self.world
+        self._truth_frame = (self.writer.message(truth_to_msg(world.truth, world.home))
+                             if self.k % self.truth_every == 0 else b"")
+        world.settle()
 
     def actuators(self) -> list:
         """HIL_ACTUATOR_CONTROLS messages in what the socket has now (blocks until data arrives).

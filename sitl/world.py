@@ -66,6 +66,7 @@ class World:
         if not isinstance(battery, BatteryConfig):
             battery = BatteryConfig.from_vehicle(vehicle, **(battery or {}))
         self.battery = Battery(battery, vehicle.kind)
+        self._battery_due: tuple | None = None  # (controls, armed, dt_s) of a step not yet applied
 
     @property
     def t_us(self) -> int:
@@ -90,7 +91,17 @@ class World:
         t_s = (p.t_us + int(round(dt * 1e6))) * 1e-6
         w = self.wind.wind_tuple(t_s, p.pos_ned_tuple, dt, p.airspeed_m_s)
         p.step(controls, armed, dt, w)
-        self.battery.step(controls, armed, dt)
+        # Nothing in the next sensor sample depends on the battery: its step waits for
+        # settle() (the HIL server runs it while the autopilot computes) or a reading.
+        self.settle()
+        self._battery_due = (tuple(controls), armed, dt)
+
+    def settle(self) -> None:
+        """Finish the last step's bookkeeping the next sensor sample does not need (the battery)."""
+        due = self._battery_due
+        if due is not None:
+            self._battery_due = None
+            self.battery.step(*due)
 
     def coast(self, dt_s: float) -> None:
         """Carry the vehicle ``dt_s`` seconds (negative: back) along its ground velocity, dynamics,
@@ -107,6 +118,7 @@ class World:
 
     def battery_reading(self) -> BatteryReading:
         """Terminal voltage, current and state of charge now."""
+        self.settle()
         return self.battery.reading()
 
     def sample_sensors(self, t_us: int | None = None) -> tuple[SensorSample, GpsSample | None]:

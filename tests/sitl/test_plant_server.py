@@ -30,6 +30,7 @@ class _FakeAutopilot:
         self.w, self.r = hil.FrameWriter(sysid, 1), hil.FrameReader()
         self.n_act = n_act
         self.sensors, self.gps, self.truth, self.battery = [], 0, 0, []
+        self.truth_us = []  # (time_usec of the truth, of the sensor sample it came with)
         self.reads = []  # message ids of each read
         from pymavlink.dialects.v20 import ardupilotmega as m
         self.sock.sendall(self.w.message(m.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3)))
@@ -53,6 +54,7 @@ class _FakeAutopilot:
                     self.battery.append(hil.msg_to_battery(f, 0)[0])
                 else:
                     self.truth += 1
+                    self.truth_us.append((f.time_usec, self.sensors[-1][0]))
         self.sock.close()
 
 
@@ -72,7 +74,7 @@ def _fly(duration_s: float, seed: int = 3):
     return result.get("rc"), aps
 
 
-def test_each_step_sends_gps_and_battery_before_the_sensor_sample_and_truth_after_it():
+def test_each_step_sends_gps_and_battery_before_the_sensor_sample_and_last_steps_truth_after_it():
     _, aps = _fly(1.0)
     for ap in aps:
         steps = [ids for ids in ap.reads if hil.HIL_SENSOR_ID in ids]
@@ -82,6 +84,9 @@ def test_each_step_sends_gps_and_battery_before_the_sensor_sample_and_truth_afte
             assert set(ids[:k]) <= {hil.HIL_GPS_ID, hil.BATTERY_STATUS_ID}
             assert ids[k + 1:] in ([], [115])  # HIL_STATE_QUATERNION (truth) last
         assert any(ids[-1] == 115 for ids in steps) and any(ids[0] == hil.HIL_GPS_ID for ids in steps)
+        # The truth is packed after its own frame went out, so it rides on the next one.
+        dt_us = ap.sensors[1][0]  # the first sample is at t = 0
+        assert ap.truth_us and all(t_sensor - t_truth == dt_us for t_truth, t_sensor in ap.truth_us)
 
 
 def test_mixed_team_runs_each_vehicle_at_its_rate_on_one_clock():
@@ -90,7 +95,9 @@ def test_mixed_team_runs_each_vehicle_at_its_rate_on_one_clock():
     assert [t for t, _ in heli.sensors] == [k * 20_000 for k in range(100)]
     assert [t for t, _ in wing.sensors] == [k * 33_333 for k in range(61)]  # 60 * 33333 us < 2 s
     assert heli.gps >= 5 and wing.gps >= 5
-    assert (heli.truth, wing.truth) == (20, 21)  # 10 Hz: every 5th heli step, every 3rd wing step
+    # 10 Hz: every 5th heli step, every 3rd wing step; each with the next frame, so the
+    # wing's last (step 60) is never sent.
+    assert (heli.truth, wing.truth) == (20, 20)
     assert (len(heli.battery), len(wing.battery)) == (2, 3)  # 1 Hz of sim time: steps 0, 50 / 0, 30, 60
     b0, b1 = heli.battery
     assert 12.0 < b0.voltage_v < 12.7 and b0.remaining_frac == 1.0 and b1.voltage_v < b0.voltage_v

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mavpilot.models.vehicle_file import load_vehicle
+from sitl.battery import Battery, BatteryConfig
 from sitl.world import World
 
 HELI, WING = load_vehicle("heli"), load_vehicle("elevon")
@@ -73,3 +74,19 @@ def test_bad_options_raise():
         World(HELI, start={"altitude": 3})
     with pytest.raises(ValueError, match="dt_s"):
         World(HELI).step([0, 0, 0, 0], True, math.nan)
+
+
+def test_the_battery_step_waits_for_settle_or_a_reading_and_none_is_lost():
+    v = load_vehicle("heli")
+    ctl = np.array([0.0, 0.0, 0.3, 0.0])
+    eager = Battery(BatteryConfig.from_vehicle(v), v.kind)
+    w = World(v, start={"airborne": True}, seed=1)
+    for k in range(1, 100):
+        w.step(ctl, True, 0.02)
+        eager.step(ctl, True, 0.02)
+        if k % 10 == 0:
+            w.settle()  # what the HIL server does after each send
+        ctl[2] = 0.0  # the world keeps its own copy of the step's controls
+    assert w.battery.energy_wh != eager.energy_wh  # step 99 is still pending
+    assert w.battery_reading().remaining_frac == eager.remaining_frac
+    assert w.battery.energy_wh == eager.energy_wh
