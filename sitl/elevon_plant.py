@@ -48,7 +48,7 @@ from mavpilot.control.statespace import undiscretize
 from mavpilot.models.vehicle_file import VehicleConfig
 from sitl.common import check_dt
 from sitl.elevon_model import INPUTS, OUTPUTS, assemble_discrete
-from sitl.truth import TruthState, euler_to_quat
+from sitl.truth import Kinematics, TruthState, euler_to_quat
 
 G_M_S2 = 9.81
 D2R = math.pi / 180.0
@@ -158,6 +158,7 @@ class ElevonPlant:
         self.crash_reason = ""
         self.t_us = 0
         self._truth: TruthState | None = None
+        self._kin: Kinematics | None = None
 
     def discrete(self, h_s: float) -> np.ndarray:
         """[Ad | Bd] (n x n+3) of the continuous plant for a ZOH step of ``h_s`` (cached)."""
@@ -199,7 +200,7 @@ class ElevonPlant:
         w = tuple(float(v) for v in wind_ned_m_s)
         if len(w) != 3 or not all(math.isfinite(v) for v in w):
             raise ValueError(f"wind_ned_m_s must be 3 finite values, got {wind_ned_m_s!r}")
-        self._truth = None
+        self._truth = self._kin = None
         self.t_us += int(round(dt * 1e6))
         if self.on_ground or self.crashed:
             self._wind = w
@@ -298,7 +299,7 @@ class ElevonPlant:
         self._ne[0] += float(dn_m)
         self._ne[1] += float(de_m)
         self._h_extra -= float(dd_m)
-        self._truth = None
+        self._truth = self._kin = None
 
     @property
     def pos_ned_tuple(self) -> tuple[float, float, float]:
@@ -319,10 +320,18 @@ class ElevonPlant:
     def truth(self) -> TruthState:
         """The current :class:`~sitl.truth.TruthState` (built on demand, cached per step)."""
         if self._truth is None:
-            self._truth = self._build_truth()
+            self._truth = TruthState.from_kinematics(self.kinematics, self._wind, self.on_ground,
+                                                     self.crashed, self.crash_reason)
         return self._truth
 
-    def _build_truth(self) -> TruthState:
+    @property
+    def kinematics(self) -> Kinematics:
+        """The current :class:`~sitl.truth.Kinematics` (what the sensors read; cached per step)."""
+        if self._kin is None:
+            self._kin = self._build_kinematics()
+        return self._kin
+
+    def _build_kinematics(self) -> Kinematics:
         y = self._y
         theta, phi = y[0] * D2R, y[2] * D2R
         thd, phd = y[5] * D2R, y[7] * D2R
@@ -339,7 +348,7 @@ class ElevonPlant:
             vel, acc = self._vg, self._acc
         sph, cph, sth, cth = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
         rates = (phd - psd * sth, thd * cph + psd * sph * cth, -thd * sph + psd * cph * cth)
-        qw, qx, qy, qz = euler_to_quat(phi, theta, psi)
+        quat = euler_to_quat(phi, theta, psi)
         # Specific force: R^T (a - g), with R^T from the Euler angles.
         fn, fe, fd = acc[0], acc[1], acc[2] - G_M_S2
         cps, sps = math.cos(psi), math.sin(psi)
@@ -347,17 +356,5 @@ class ElevonPlant:
         fy = (sph * sth * cps - cph * sps) * fn + (sph * sth * sps + cph * cps) * fe + sph * cth * fd
         fz = (cph * sth * cps + sph * sps) * fn + (cph * sth * sps - sph * cps) * fe + cph * cth * fd
         yaw = math.atan2(sps, cps)
-        return TruthState(
-            timestamp_us=self.t_us,
-            pos_ned_m=np.array((self._ne[0], self._ne[1], -self.altitude_m)),
-            vel_ned_m_s=np.array(vel),
-            euler_rad=np.array((phi, theta, yaw)),
-            quat_wxyz=np.array((qw, qx, qy, qz)),
-            rate_body_rad_s=np.array(rates),
-            accel_body_m_s2=np.array((fx, fy, fz)),
-            airspeed_m_s=V,
-            wind_ned_m_s=np.array(self._wind),
-            on_ground=self.on_ground,
-            crashed=self.crashed,
-            crash_reason=self.crash_reason,
-        )
+        return Kinematics(self.t_us, (self._ne[0], self._ne[1], -self.altitude_m), tuple(vel),
+                          (phi, theta, yaw), quat, rates, (fx, fy, fz), V)

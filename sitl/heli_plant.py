@@ -33,7 +33,7 @@ from scipy.linalg import expm
 
 from mavpilot.models.vehicle_file import VehicleConfig
 from sitl.common import check_dt
-from sitl.truth import TruthState, euler_to_quat, quat_multiply_rate, quat_to_dcm, quat_to_euler
+from sitl.truth import Kinematics, TruthState, euler_to_quat, quat_multiply_rate, quat_to_dcm, quat_to_euler
 
 G_M_S2 = 9.81
 STATE_NAMES = ("u", "v", "p", "q", "phi", "theta", "a_s", "b_s", "w", "r", "r_fb")
@@ -124,6 +124,7 @@ class HeliPlant:
             self._x[_IU], self._x[_IV], self._x[_IW] = (float(v) for v in vel_body_m_s)
             self._rotor_on = True
         self._truth: TruthState | None = None
+        self._kin: Kinematics | None = None
 
     def kick_velocity_body(self, dv_body_m_s) -> None:
         """Add a step to the air-relative body velocity (m/s): a gust hitting at once.
@@ -133,14 +134,14 @@ class HeliPlant:
         """
         for i, dv in zip((_IU, _IV, _IW), dv_body_m_s):
             self._x[i] += float(dv)
-        self._truth = None
+        self._truth = self._kin = None
 
     def translate_ned(self, dn_m: float, de_m: float, dd_m: float) -> None:
         """Move the vehicle by (dn, de, dd) m NED, nothing else changed (see World.coast)."""
         self._pos[0] += float(dn_m)
         self._pos[1] += float(de_m)
         self._pos[2] += float(dd_m)
-        self._truth = None
+        self._truth = self._kin = None
 
     # -- discretisation ---------------------------------------------------
     def discrete(self, h_s: float) -> np.ndarray:
@@ -179,7 +180,7 @@ class HeliPlant:
         wn, we, wd = (float(v) for v in wind_ned_m_s)
         if not (math.isfinite(wn) and math.isfinite(we) and math.isfinite(wd)):
             raise ValueError(f"wind_ned_m_s must be finite, got {wind_ned_m_s!r}")
-        self._truth = None
+        self._truth = self._kin = None
         self.t_us += int(round(dt * 1e6))
         c = [min(max(v, lo), hi) for v, lo, hi in zip(c, self._lo, self._hi)]
         self._rotor_on = bool(armed) and not self.crashed
@@ -306,10 +307,18 @@ class HeliPlant:
     def truth(self) -> TruthState:
         """The current :class:`~sitl.truth.TruthState` (built on demand, cached per step)."""
         if self._truth is None:
-            self._truth = self._build_truth()
+            self._truth = TruthState.from_kinematics(self.kinematics, self._wind, self.on_ground,
+                                                     self.crashed, self.crash_reason)
         return self._truth
 
-    def _build_truth(self) -> TruthState:
+    @property
+    def kinematics(self) -> Kinematics:
+        """The current :class:`~sitl.truth.Kinematics` (what the sensors read; cached per step)."""
+        if self._kin is None:
+            self._kin = self._build_kinematics()
+        return self._kin
+
+    def _build_kinematics(self) -> Kinematics:
         x, (qw, qx, qy, qz) = self._x, self._q
         R = quat_to_dcm(qw, qx, qy, qz)
         roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
@@ -326,17 +335,5 @@ class HeliPlant:
             z[:] = (*x, c[0], c[1], c[2], c[3], 0.0, 0.0, 0.0, roll, pitch)
             fx, fy, fz = (self._F3 @ z).tolist()
             f = (fx, fy, fz - G_M_S2 if self._rotor_on else fz)
-        return TruthState(
-            timestamp_us=self.t_us,
-            pos_ned_m=np.array(self._pos),
-            vel_ned_m_s=np.array(vel),
-            euler_rad=np.array((roll, pitch, yaw)),
-            quat_wxyz=np.array((qw, qx, qy, qz)),
-            rate_body_rad_s=np.array((x[_IP], x[_IQ], x[_IR])),
-            accel_body_m_s2=np.array(f),
-            airspeed_m_s=math.sqrt(u * u + v * v + w * w),
-            wind_ned_m_s=np.array(self._wind),
-            on_ground=self.on_ground,
-            crashed=self.crashed,
-            crash_reason=self.crash_reason,
-        )
+        return Kinematics(self.t_us, tuple(self._pos), vel, (roll, pitch, yaw), (qw, qx, qy, qz),
+                          (x[_IP], x[_IQ], x[_IR]), f, math.sqrt(u * u + v * v + w * w))

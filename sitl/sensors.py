@@ -21,7 +21,7 @@ from sitl.common import reject_unknown_options
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin, ned_to_lla
 from mavpilot.scheduler import RateDivider
 from mavpilot.topics import GpsSample, SensorSample
-from sitl.truth import TruthState, quat_to_dcm
+from sitl.truth import Kinematics, TruthState, quat_to_dcm
 from sitl.wind import NormalStream
 
 G_M_S2 = 9.81
@@ -117,12 +117,17 @@ class SensorConfig:
         return cls(**d)
 
 
+def _floats(v):
+    """A TruthState's ndarray as a list of floats; a Kinematics' tuple as it is."""
+    return v if type(v) is tuple else v.tolist()
+
+
 def _clip(v: float, lim: float) -> float:
     return lim if v > lim else (-lim if v < -lim else v)
 
 
 class SensorSuite:
-    """Samples every sensor from a :class:`~sitl.truth.TruthState`.
+    """Samples every sensor from a :class:`~sitl.truth.TruthState` or :class:`~sitl.truth.Kinematics`.
 
     Parameters
     ----------
@@ -156,7 +161,7 @@ class SensorSuite:
         self._hist: deque = deque()
         self._r_n, self._r_e = home.radii_m
 
-    def sample_imu(self, truth: TruthState, t_us: int) -> SensorSample:
+    def sample_imu(self, truth: TruthState | Kinematics, t_us: int) -> SensorSample:
         """Gyro, accel, mag, baro (and pitot) sample at ``t_us`` from ``truth``."""
         c = self.config
         t_us = int(t_us)
@@ -170,12 +175,12 @@ class SensorSuite:
         for i in range(3):
             b[i] += walk * gn[i]
         lim = c.gyro_range_rad_s
-        w = truth.rate_body_rad_s.tolist()
+        w = _floats(truth.rate_body_rad_s)
         gyro = [_clip(w[i] + b[i] + c.gyro_noise_rad_s * gn[3 + i], lim) for i in range(3)]
         an = self._n["accel"].take(3)
-        f, ab, lim = truth.accel_body_m_s2.tolist(), self.accel_bias_m_s2, c.accel_range_m_s2
+        f, ab, lim = _floats(truth.accel_body_m_s2), self.accel_bias_m_s2, c.accel_range_m_s2
         accel = [_clip(f[i] + ab[i] + c.accel_noise_m_s2 * an[i], lim) for i in range(3)]
-        R = quat_to_dcm(*truth.quat_wxyz.tolist())
+        R = quat_to_dcm(*_floats(truth.quat_wxyz))
         mn, me, md = c.mag_field_ned_gauss
         mm = self._n["mag"].take(3)
         lim = c.mag_range_gauss
@@ -189,7 +194,7 @@ class SensorSuite:
         airspeed = max(0.0, truth.airspeed_m_s + c.airspeed_noise_m_s * sn) if self.has_pitot else math.nan
         return SensorSample(t_us, np.array(gyro), np.array(accel), np.array(mag), baro, airspeed)
 
-    def sample_gps(self, truth: TruthState, t_us: int) -> GpsSample | None:
+    def sample_gps(self, truth: TruthState | Kinematics, t_us: int) -> GpsSample | None:
         """A GPS fix when one is due at ``t_us`` (``gps_rate_hz``), else None.
 
         Call every plant step: with ``gps_latency_s`` > 0 the suite keeps
@@ -200,7 +205,7 @@ class SensorSuite:
         c = self.config
         t_us = int(t_us)
         if c.gps_latency_s > 0.0:
-            self._hist.append((t_us, truth.pos_ned_m.tolist(), truth.vel_ned_m_s.tolist()))
+            self._hist.append((t_us, _floats(truth.pos_ned_m), _floats(truth.vel_ned_m_s)))
         if not self._gps_div.due(t_us):
             return None
         dt = 0.0 if self._last_gps_us is None else (t_us - self._last_gps_us) * 1e-6
@@ -223,7 +228,7 @@ class SensorSuite:
                 self._hist.popleft()
             _, pos, vel = self._hist[0]
         else:
-            pos, vel = truth.pos_ned_m.tolist(), truth.vel_ned_m_s.tolist()
+            pos, vel = _floats(truth.pos_ned_m), _floats(truth.vel_ned_m_s)
         p = [pos[i] + d[i] + sig_white[i] * n[3 + i] for i in range(3)]
         for g in c.gps_glitches:
             if g.start_s <= t_s < g.start_s + g.duration_s:

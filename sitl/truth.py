@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "Kinematics",
     "TruthState",
     "euler_to_quat",
     "quat_to_dcm",
@@ -64,6 +65,32 @@ class TruthState:
     on_ground: bool
     crashed: bool
     crash_reason: str = ""
+
+    @classmethod
+    def from_kinematics(cls, k: "Kinematics", wind_ned_m_s, on_ground: bool, crashed: bool,
+                        crash_reason: str = "") -> "TruthState":
+        return cls(k.timestamp_us, np.array(k.pos_ned_m), np.array(k.vel_ned_m_s), np.array(k.euler_rad),
+                   np.array(k.quat_wxyz), np.array(k.rate_body_rad_s), np.array(k.accel_body_m_s2),
+                   k.airspeed_m_s, np.array(wind_ned_m_s), on_ground, crashed, crash_reason)
+
+
+@dataclass(frozen=True, slots=True)
+class Kinematics:
+    """The motion part of a :class:`TruthState` as tuples of floats (same names, frames, units).
+
+    The sensors read this every plant step; building it costs no numpy
+    arrays, so the plant's lockstep answer does not wait for a TruthState
+    that only the 10 Hz truth message and the in-process tools need.
+    """
+
+    timestamp_us: int
+    pos_ned_m: tuple[float, float, float]
+    vel_ned_m_s: tuple[float, float, float]
+    euler_rad: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]
+    rate_body_rad_s: tuple[float, float, float]
+    accel_body_m_s2: tuple[float, float, float]
+    airspeed_m_s: float
 
 
 def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:

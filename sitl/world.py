@@ -124,5 +124,5 @@ class World:
     def sample_sensors(self, t_us: int | None = None) -> tuple[SensorSample, GpsSample | None]:
         """(IMU sample, GPS fix or None when not due) at ``t_us`` (default: now)."""
         t = self.t_us if t_us is None else int(t_us)
-        truth = self.plant.truth
-        return self.sensors.sample_imu(truth, t), self.sensors.sample_gps(truth, t)
+        k = self.plant.kinematics
+        return self.sensors.sample_imu(k, t), self.sensors.sample_gps(k, t)

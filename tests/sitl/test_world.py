@@ -7,6 +7,7 @@ import pytest
 
 from mavpilot.models.vehicle_file import load_vehicle
 from sitl.battery import Battery, BatteryConfig
+from sitl.sensors import SensorSuite
 from sitl.world import World
 
 HELI, WING = load_vehicle("heli"), load_vehicle("elevon")
@@ -90,3 +91,25 @@ def test_the_battery_step_waits_for_settle_or_a_reading_and_none_is_lost():
     assert w.battery.energy_wh != eager.energy_wh  # step 99 is still pending
     assert w.battery_reading().remaining_frac == eager.remaining_frac
     assert w.battery.energy_wh == eager.energy_wh
+
+
+@pytest.mark.parametrize("name, controls", [("heli", [0.05, -0.03, 0.1, 0.02]), ("elevon", [0.1, -0.05, 0.6])])
+def test_kinematics_is_the_truths_motion_as_floats_and_both_follow_each_step(name, controls):
+    v = load_vehicle(name)
+    w = World(v, start={"airborne": True}, seed=2)
+    for _ in range(3):
+        w.step(controls, True, 0.02)
+        k, t = w.plant.kinematics, w.truth
+        assert k.timestamp_us == t.timestamp_us == w.t_us
+        for f in ("pos_ned_m", "vel_ned_m_s", "euler_rad", "quat_wxyz", "rate_body_rad_s", "accel_body_m_s2"):
+            assert type(getattr(k, f)) is tuple and list(getattr(k, f)) == getattr(t, f).tolist(), f
+        assert k.airspeed_m_s == t.airspeed_m_s
+    # The sensors read either the same way: one seed, the same samples.
+    a, b = (SensorSuite(None, 7, w.home, has_pitot=name == "elevon") for _ in range(2))
+    sa, sb = a.sample_imu(k, w.t_us), b.sample_imu(t, w.t_us)
+    for f in ("gyro_body_rad_s", "accel_body_m_s2", "mag_body_gauss"):
+        assert getattr(sa, f).tolist() == getattr(sb, f).tolist(), f
+    assert (sa.baro_alt_m, repr(sa.airspeed_m_s)) == (sb.baro_alt_m, repr(sb.airspeed_m_s))
+    ga, gb = a.sample_gps(k, w.t_us + 200_000), b.sample_gps(t, w.t_us + 200_000)
+    assert (ga.lat_deg, ga.lon_deg, ga.alt_m, ga.vel_ned_m_s.tolist()) == (gb.lat_deg, gb.lon_deg, gb.alt_m,
+                                                                           gb.vel_ned_m_s.tolist())
