@@ -20,12 +20,13 @@ lockstep and returns the actuator commands as soon as they exist:
 tick's answer does not, while the plant steps (PX4 runs these as separate
 modules for the same reason):
 
-4. estimator.update_gps for the fixes that came with this sample
+4. estimator.fuse_deferred (this sample's baro) and update_gps for the
+   fixes that came with it
 5. commander.update (at ``AP_NAV_RATE_HZ``) -> CommanderStatus
 6. navigator.update (same rate) -> NavOutput (setpoints, mission events)
 7. flight log (if attached): state, the controls sent, the injection, truth
 
-So a GPS fix or a navigator output of tick k first acts on the controls of
+So a baro sample, a GPS fix or a navigator output of tick k first acts on the controls of
 tick k + 1 (one base period later), in SITL, in ``mavpilot fly`` and on a
 board alike. A caller that skips :meth:`post_tick` gets it run at the start
 of the next :meth:`on_sensor`.
@@ -147,7 +148,7 @@ class Autopilot:
         if self._post is not None:
             self.post_tick()
         t_us = sample.timestamp_us
-        self.estimator.update_imu(sample)
+        self.estimator.update_imu(sample, defer_baro=True)
         state = self.estimator.state()
         self.state = state
         if self.status is None:  # the first tick: no setpoints yet
@@ -172,10 +173,14 @@ class Autopilot:
             return
         t_us, state, controls, injection, truth, sample = self._post
         self._post = None
-        if self._gps_pending:
+        self.estimator.fuse_deferred()  # this tick's baro
+        nav_due = self._nav_div.due(t_us)
+        fixes = bool(self._gps_pending)
+        if fixes:
             self._fuse_gps()
+        if fixes or nav_due:  # else self.state stays what this tick's law flew on
             self.state = self.estimator.state()
-        if self._nav_div.due(t_us):
+        if nav_due:
             self._update_modes(t_us, self.state)
         if self.flight_log is not None:
             self.flight_log.log_tick(t_us, state, controls, injection, truth, sample)

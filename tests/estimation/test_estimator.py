@@ -172,6 +172,27 @@ def test_same_seed_same_estimate(sim_tools):
         np.testing.assert_array_equal(a[key], b[key])
 
 
+def test_a_deferred_baro_is_fused_by_fuse_deferred_or_the_next_sample_and_none_is_lost(sim_tools):
+    sim = sim_tools.SensorSim(sim_tools.circle(10.0, 3.0), seed=32)
+    now, later = sim_tools.make_estimator(), sim_tools.make_estimator()
+    for k in range(252):  # the last (251) is neither fused nor followed by a fix
+        t = k * 0.02
+        imu = sim.imu(t)
+        now.update_imu(imu)
+        later.update_imu(imu, defer_baro=True)
+        if k % 3 == 0 or k % 10 == 0:  # otherwise the next update_imu fuses it first
+            later.fuse_deferred()  # before a fix, as Autopilot.post_tick
+        if k % 10 == 0:
+            fix = sim.gps(t)
+            now.update_gps(fix)
+            later.update_gps(fix)
+    assert later.state().pos_ned_m[2] != now.state().pos_ned_m[2]  # the last sample's baro waits
+    later.fuse_deferred()
+    later.fuse_deferred()  # nothing left: no second fusion
+    for f in ("pos_ned_m", "vel_ned_m_s", "euler_rad"):
+        np.testing.assert_array_equal(getattr(later.state(), f), getattr(now.state(), f))
+
+
 def test_repeated_timestamp_is_dropped_and_reset_forgets(sim_tools):
     sim = sim_tools.SensorSim(sim_tools.static_level, seed=31)
     est = sim_tools.make_estimator()

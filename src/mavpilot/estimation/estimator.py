@@ -151,6 +151,7 @@ class Estimator(GpsFusion):
         self._last_reset_us = -1
         self._bad_imu = 0
         self._cache: VehicleState | None = None
+        self._baro_due: tuple[float, int] | None = None  # (baro alt m, t_us) kept for fuse_deferred
 
     @property
     def origin(self) -> GeoOrigin | None:
@@ -158,10 +159,17 @@ class Estimator(GpsFusion):
         return self._origin
 
     # -- IMU ---------------------------------------------------------------
-    def update_imu(self, sample: SensorSample) -> None:
-        """Propagate with one IMU/mag/baro sample. Bad samples are dropped and counted."""
+    def update_imu(self, sample: SensorSample, defer_baro: bool = False) -> None:
+        """Propagate with one IMU/mag/baro sample. Bad samples are dropped and counted.
+
+        ``defer_baro``: keep the sample's baro altitude for :meth:`fuse_deferred`
+        (the autopilot fuses it after the tick's controls went out, so the law
+        sees the baro one base period late, as a delayed-fusion filter does).
+        """
         if not isinstance(sample, SensorSample):
             raise TypeError(f"update_imu needs a SensorSample, got {type(sample).__name__}")
+        if self._baro_due is not None:
+            self.fuse_deferred()
         t = sample.timestamp_us
         gx, gy, gz = _floats3(sample.gyro_body_rad_s)
         fx, fy, fz = _floats3(sample.accel_body_m_s2)
@@ -216,9 +224,20 @@ class Estimator(GpsFusion):
         self._f_dt = (sn + f_n * dt, se + f_e * dt, sd + f_d * dt)
         self._fd_t += dt
         self.nav.predict(f_n, f_e, f_d + GRAVITY_M_S2, dt)
-        self._baro_sample(sample.baro_alt_m, t)
+        if defer_baro:
+            self._baro_due = (sample.baro_alt_m, t)
+        else:
+            self._baro_sample(sample.baro_alt_m, t)
         if self._have_fix and t - self._last_fix_us > self._tout_us:
             self._dead_reckon(t)
+
+    def fuse_deferred(self) -> None:
+        """Fuse the baro sample that ``update_imu(defer_baro=True)`` kept, if any."""
+        due = self._baro_due
+        if due is not None:
+            self._baro_due = None
+            self._cache = None
+            self._baro_sample(*due)
 
     def _baro_sample(self, baro_alt_m: float, t: int, first: bool = False) -> None:
         baro = float(baro_alt_m)
