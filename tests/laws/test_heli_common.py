@@ -86,3 +86,18 @@ def test_param_table_names_both_places_when_neither_has_the_key():
 
     with pytest.raises(VehicleFileError, match=r"\[laws.lqg\] has no 'fb_gain' or \[laws.cascaded\] 'gain'"):
         hc.param_table(_Vehicle({"lqg": {}, "cascaded": {}}), "lqg", _ROWS, False, _SHARED)
+
+
+@pytest.mark.parametrize("euler", [(0.0, 0.0, 0.0), (0.3, -0.2, 2.5), (-1.0, 0.7, -3.0)])
+def test_ned_to_body_is_the_transpose_of_the_body_attitude(euler):
+    r, p, y = euler
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    body_to_ned = rz @ ry @ rx  # 3-2-1
+    v = np.array([1.5, -2.0, 0.5])
+    R = hc.ned_to_body_dcm(euler)
+    np.testing.assert_allclose(np.reshape(R, (3, 3)), body_to_ned.T, atol=1e-15)
+    np.testing.assert_allclose(hc.rotate(R, v), body_to_ned.T @ v, atol=1e-14)
+    assert hc.ned_to_body(euler, v) == hc.rotate(R, v)

@@ -161,10 +161,11 @@ class CascadedLaw(HeliLaw):
         vref = self.outer.update(pos, setpoint.pos_ned_m, setpoint.vel_ned_m_s, dt, use_xy, alt_ok)
         if alt_ok:
             self.climb.update(pos[2], dt)  # keep it warm for a GPS loss
-        du, dv, dw = hc.ned_to_body(e, (v[0] - vref[0], v[1] - vref[1], v[2] - vref[2]))
+        to_body = hc.ned_to_body_dcm(e)
+        du, dv, dw = hc.rotate(to_body, (v[0] - vref[0], v[1] - vref[1], v[2] - vref[2]))
         phi_ref, theta_ref = self.kv_xy * dv, -self.kv_xy * du
         if self.acc_ff_gain > 0.0:  # lean into the commanded acceleration (v' = g phi, u' = -g theta)
-            ax, ay, _ = hc.ned_to_body(e, self._accel_ff(setpoint.vel_ned_m_s, dt))
+            ax, ay, _ = hc.rotate(to_body, self._accel_ff(setpoint.vel_ned_m_s, dt))
             phi_ref += self.acc_ff_gain * ay / 9.81
             theta_ref -= self.acc_ff_gain * ax / 9.81
         d_col = -self.kv_z * dw + self.col_ff * vref[2]

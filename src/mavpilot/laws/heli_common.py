@@ -101,16 +101,26 @@ def wrap_pi(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def ned_to_body(euler, vec) -> tuple[float, float, float]:
-    """Rotate an NED vector into the body frame (3-2-1 Euler angles, rad)."""
+def ned_to_body_dcm(euler) -> tuple[float, ...]:
+    """Row-major 3x3 NED -> body rotation (9 floats) of 3-2-1 Euler angles (rad)."""
     cr, sr = math.cos(euler[0]), math.sin(euler[0])
     cp, sp = math.cos(euler[1]), math.sin(euler[1])
     cy, sy = math.cos(euler[2]), math.sin(euler[2])
+    return (cp * cy, cp * sy, -sp,
+            sr * sp * cy - cr * sy, sr * sp * sy + cr * cy, sr * cp,
+            cr * sp * cy + sr * sy, cr * sp * sy - sr * cy, cr * cp)
+
+
+def rotate(R, vec) -> tuple[float, float, float]:
+    """``R @ vec`` for a row-major 3x3 ``R`` (9 floats) and a 3-vector."""
     n, e, d = float(vec[0]), float(vec[1]), float(vec[2])
-    x = cp * cy * n + cp * sy * e - sp * d
-    y = (sr * sp * cy - cr * sy) * n + (sr * sp * sy + cr * cy) * e + sr * cp * d
-    z = (cr * sp * cy + sr * sy) * n + (cr * sp * sy - sr * cy) * e + cr * cp * d
-    return x, y, z
+    return (R[0] * n + R[1] * e + R[2] * d, R[3] * n + R[4] * e + R[5] * d,
+            R[6] * n + R[7] * e + R[8] * d)
+
+
+def ned_to_body(euler, vec) -> tuple[float, float, float]:
+    """Rotate an NED vector into the body frame (3-2-1 Euler angles, rad)."""
+    return rotate(ned_to_body_dcm(euler), vec)
 
 
 def read_state(state) -> tuple[list, list, list, list]:
@@ -219,11 +229,12 @@ class OuterLoop:
 
     def update(self, pos, pos_sp, vel_ff, dt: float, use_xy: bool, use_z: bool) -> list[float]:
         ref = [0.0, 0.0, 0.0]
+        vel_ff, pos_sp = np.asarray(vel_ff, dtype=float).tolist(), np.asarray(pos_sp, dtype=float).tolist()
         for k in range(3):
-            ff = float(vel_ff[k])
+            ff = vel_ff[k]
             if math.isfinite(ff):
                 ref[k] = ff
-            sp = float(pos_sp[k])
+            sp = pos_sp[k]
             if (use_xy if k < 2 else use_z) and math.isfinite(sp):
                 err = sp - float(pos[k])
                 kp, ki = (self.kp_xy, self.ki_xy) if k < 2 else (self.kp_z, self.ki_z)

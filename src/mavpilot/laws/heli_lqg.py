@@ -214,8 +214,9 @@ class LqgLaw(HeliLaw):
             self.lift.update(pos[2], v[2], vref[2], dt)  # bookkeeping only: see the docstring
         self.climb.vel_d = v[2]
         self.trim.update(e[0], e[1], math.hypot(v[0], v[1]), dt)
-        ub, vb, wb = hc.ned_to_body(e, v)
-        urf, vrf, wrf = hc.ned_to_body(e, vref)
+        to_body = hc.ned_to_body_dcm(e)
+        ub, vb, wb = hc.rotate(to_body, v)
+        urf, vrf, wrf = hc.rotate(to_body, vref)
         xm = np.array((ub, vb, w[0], w[1], e[0], e[1], wb, w[2]))
         ref = np.array((urf, vrf, wrf, self._r_ref(e[2], setpoint.yaw_rad, setpoint.yaw_rate_rad_s, dt)))
         if self._att_only:  # back from the fall-back: restart the observer from its r_fb
