@@ -193,14 +193,14 @@ class VehicleEndpoint:
         """Send step ``k``'s frame, then do what the next frame needs but this one did not.
 
         That work overlaps the autopilot's: the truth of step ``k`` (packed
-        now, it travels at the end of the next frame) and the world's
-        bookkeeping (:meth:`World.settle`).
+        now, it travels at the end of the next frame), the world's
+        bookkeeping and the next sample's noise (:meth:`World.settle`).
         """
         self.sock.sendall(self.frame)
         world = self.world
         self._truth_frame = (self.writer.message(truth_to_msg(world.truth, world.home))
                              if self.k % self.truth_every == 0 else b"")
-        world.settle()
+        world.settle((self.k + 1) * self.dt_us)
 
     def actuators(self) -> list:
         """HIL_ACTUATOR_CONTROLS messages in what the socket has now (blocks until data arrives).

@@ -156,15 +156,26 @@ class SensorSuite:
         self._baro_drift = 0.0
         self._gps_drift = [0.0, 0.0, 0.0]
         self._last_imu_us: int | None = None
+        self._pre: tuple | None = None  # (t_us, gyro, accel, mag, baro, airspeed draws) of prepare_imu
         self._last_gps_us: int | None = None
         self._gps_div = RateDivider(c.gps_rate_hz)
         self._hist: deque = deque()
         self._r_n, self._r_e = home.radii_m
 
-    def sample_imu(self, truth: TruthState | Kinematics, t_us: int) -> SensorSample:
-        """Gyro, accel, mag, baro (and pitot) sample at ``t_us`` from ``truth``."""
+    def prepare_imu(self, t_us: int) -> None:
+        """Draw the noise of the IMU sample at ``t_us`` and move the biases and drifts to it.
+
+        None of this reads the truth, so the HIL server does it while the
+        autopilot computes; :meth:`sample_imu` at the same ``t_us`` then only
+        adds the truth (it prepares itself when nobody did). The draws and
+        results are the same either way.
+        """
         c = self.config
         t_us = int(t_us)
+        if self._pre is not None:
+            if self._pre[0] == t_us:
+                return
+            raise ValueError(f"sample_imu: prepared for {self._pre[0]} us, sampled at {t_us} us")
         dt = 0.0 if self._last_imu_us is None else (t_us - self._last_imu_us) * 1e-6
         if dt < 0.0:
             raise ValueError(f"sample_imu: time went backwards ({self._last_imu_us} -> {t_us} us)")
@@ -174,23 +185,31 @@ class SensorSuite:
         b = self.gyro_bias_rad_s
         for i in range(3):
             b[i] += walk * gn[i]
-        lim = c.gyro_range_rad_s
+        bn = self._n["baro"].take(2)
+        a = math.exp(-dt / c.baro_drift_tau_s)
+        self._baro_drift = a * self._baro_drift + c.baro_drift_m * math.sqrt(1.0 - a * a) * bn[1]
+        self._pre = (t_us, gn, self._n["accel"].take(3), self._n["mag"].take(3), bn[0],
+                     self._n["airspeed"].take(1)[0])
+
+    def sample_imu(self, truth: TruthState | Kinematics, t_us: int) -> SensorSample:
+        """Gyro, accel, mag, baro (and pitot) sample at ``t_us`` from ``truth``."""
+        c = self.config
+        t_us = int(t_us)
+        if self._pre is None or self._pre[0] != t_us:
+            self.prepare_imu(t_us)
+        _, gn, an, mm, bn0, sn = self._pre
+        self._pre = None
+        b, lim = self.gyro_bias_rad_s, c.gyro_range_rad_s
         w = _floats(truth.rate_body_rad_s)
         gyro = [_clip(w[i] + b[i] + c.gyro_noise_rad_s * gn[3 + i], lim) for i in range(3)]
-        an = self._n["accel"].take(3)
         f, ab, lim = _floats(truth.accel_body_m_s2), self.accel_bias_m_s2, c.accel_range_m_s2
         accel = [_clip(f[i] + ab[i] + c.accel_noise_m_s2 * an[i], lim) for i in range(3)]
         R = quat_to_dcm(*_floats(truth.quat_wxyz))
         mn, me, md = c.mag_field_ned_gauss
-        mm = self._n["mag"].take(3)
         lim = c.mag_range_gauss
         mag = [_clip(R[i] * mn + R[3 + i] * me + R[6 + i] * md + c.mag_noise_gauss * mm[i], lim)
                for i in range(3)]
-        bn = self._n["baro"].take(2)
-        a = math.exp(-dt / c.baro_drift_tau_s)
-        self._baro_drift = a * self._baro_drift + c.baro_drift_m * math.sqrt(1.0 - a * a) * bn[1]
-        baro = self.home.alt_m - float(truth.pos_ned_m[2]) + self._baro_drift + c.baro_noise_m * bn[0]
-        (sn,) = self._n["airspeed"].take(1)
+        baro = self.home.alt_m - float(truth.pos_ned_m[2]) + self._baro_drift + c.baro_noise_m * bn0
         airspeed = max(0.0, truth.airspeed_m_s + c.airspeed_noise_m_s * sn) if self.has_pitot else math.nan
         return SensorSample(t_us, np.array(gyro), np.array(accel), np.array(mag), baro, airspeed)
 

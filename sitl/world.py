@@ -96,12 +96,16 @@ class World:
         self.settle()
         self._battery_due = (tuple(controls), armed, dt)
 
-    def settle(self) -> None:
-        """Finish the last step's bookkeeping the next sensor sample does not need (the battery)."""
+    def settle(self, next_sample_us: int | None = None) -> None:
+        """Do now what does not wait for the next step's controls: the last step's battery
+        and, given ``next_sample_us``, the truth-free part of that IMU sample
+        (:meth:`SensorSuite.prepare_imu`). The flight is the same with or without it."""
         due = self._battery_due
         if due is not None:
             self._battery_due = None
             self.battery.step(*due)
+        if next_sample_us is not None:
+            self.sensors.prepare_imu(next_sample_us)
 
     def coast(self, dt_s: float) -> None:
         """Carry the vehicle ``dt_s`` seconds (negative: back) along its ground velocity, dynamics,

@@ -158,3 +158,18 @@ def test_config_errors_are_clear():
         s.sample_imu(_truth(), 1000)
         s.sample_imu(_truth(), 0)
     assert SensorConfig.from_dict({"gps_outages_s": [[10, 50]]}).gps_outages_s == ((10.0, 50.0),)
+
+
+def test_a_prepared_imu_sample_is_the_one_sampled_without_preparing():
+    lazy, early = SensorSuite(seed=9), SensorSuite(seed=9)
+    for k in range(50):
+        t = k * 20000
+        early.prepare_imu(t)
+        early.prepare_imu(t)  # twice for one time: nothing drawn again
+        a, b = lazy.sample_imu(_truth(t), t), early.sample_imu(_truth(t), t)
+        for f in ("gyro_body_rad_s", "accel_body_m_s2", "mag_body_gauss"):
+            assert getattr(a, f).tolist() == getattr(b, f).tolist()
+        assert (a.baro_alt_m, a.airspeed_m_s) == (b.baro_alt_m, b.airspeed_m_s)
+    early.prepare_imu(2_000_000)
+    with pytest.raises(ValueError, match="prepared for 2000000 us, sampled at 1000000 us"):
+        early.sample_imu(_truth(), 1_000_000)
