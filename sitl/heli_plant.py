@@ -125,6 +125,7 @@ class HeliPlant:
             self._rotor_on = True
         self._truth: TruthState | None = None
         self._kin: Kinematics | None = None
+        self._prep: tuple | None = None  # what prepare() computed for the next step
 
     def kick_velocity_body(self, dv_body_m_s) -> None:
         """Add a step to the air-relative body velocity (m/s): a gust hitting at once.
@@ -134,14 +135,14 @@ class HeliPlant:
         """
         for i, dv in zip((_IU, _IV, _IW), dv_body_m_s):
             self._x[i] += float(dv)
-        self._truth = self._kin = None
+        self._truth = self._kin = self._prep = None
 
     def translate_ned(self, dn_m: float, de_m: float, dd_m: float) -> None:
         """Move the vehicle by (dn, de, dd) m NED, nothing else changed (see World.coast)."""
         self._pos[0] += float(dn_m)
         self._pos[1] += float(de_m)
         self._pos[2] += float(dd_m)
-        self._truth = self._kin = None
+        self._truth = self._kin = self._prep = None
 
     # -- discretisation ---------------------------------------------------
     def discrete(self, h_s: float) -> np.ndarray:
@@ -177,47 +178,76 @@ class HeliPlant:
         c = [float(v) for v in controls]
         if len(c) != 4 or not all(math.isfinite(v) for v in c):
             raise ValueError(f"controls must be 4 finite values (d_lat, d_lon, d_col, d_ped), got {controls!r}")
-        wn, we, wd = (float(v) for v in wind_ned_m_s)
-        if not (math.isfinite(wn) and math.isfinite(we) and math.isfinite(wd)):
-            raise ValueError(f"wind_ned_m_s must be finite, got {wind_ned_m_s!r}")
-        self._truth = self._kin = None
+        wind = tuple(float(v) for v in wind_ned_m_s)
+        prep = self._prep
+        if prep is None or prep[0] != (self.t_us, dt, wind):
+            prep = self._prepare(dt, wind)
+        self._truth = self._kin = self._prep = None
         self.t_us += int(round(dt * 1e6))
         c = [min(max(v, lo), hi) for v, lo, hi in zip(c, self._lo, self._hi)]
         self._rotor_on = bool(armed) and not self.crashed
         self._ctrl = tuple(c) if self._rotor_on else (0.0, 0.0, 0.0, 0.0)
-        # A wind change moves the air, not the vehicle: re-express v_air.
-        R = quat_to_dcm(*self._q)
-        dn, de, dd = wn - self._wind[0], we - self._wind[1], wd - self._wind[2]
+        _, R, v_air, first = prep
         x = self._x
-        x[_IU] -= R[0] * dn + R[3] * de + R[6] * dd
-        x[_IV] -= R[1] * dn + R[4] * de + R[7] * dd
-        x[_IW] -= R[2] * dn + R[5] * de + R[8] * dd
-        self._wind = (wn, we, wd)
+        x[_IU], x[_IV], x[_IW] = v_air
+        self._wind = wind
         if self.crashed or (self.on_ground and not self._rotor_on):
             self._pin_to_ground()
             return
         h = dt / self.substeps
         M = self.discrete(h)
-        for _ in range(self.substeps):
-            self._substep(M, h)
+        for k in range(self.substeps):
+            self._substep(M, h, (R, first) if k == 0 else None)
             if self.crashed:
                 break
 
-    def _substep(self, M: np.ndarray, h: float) -> None:
-        x, z = self._x, self._z
+    def prepare(self, dt_s: float, wind_ned_m_s=(0.0, 0.0, 0.0)) -> None:
+        """Compute the part of the next :meth:`step` (same ``dt_s`` and wind) that does not
+        depend on its controls; the HIL server calls it while the autopilot computes.
+        ``step`` is the same with or without it (any other step discards it)."""
+        self._prep = self._prepare(check_dt(dt_s), tuple(float(v) for v in wind_ned_m_s))
+
+    def _prepare(self, dt: float, wind: tuple) -> tuple:
+        """((t_us, dt, wind), R, v_air re-expressed in the new wind, the first substep's inputs)."""
+        wn, we, wd = wind
+        if not (math.isfinite(wn) and math.isfinite(we) and math.isfinite(wd)):
+            raise ValueError(f"wind_ned_m_s must be finite, got {wind!r}")
+        # A wind change moves the air, not the vehicle: re-express v_air.
+        R = quat_to_dcm(*self._q)
+        dn, de, dd = wn - self._wind[0], we - self._wind[1], wd - self._wind[2]
+        x = self._x
+        u = x[_IU] - (R[0] * dn + R[3] * de + R[6] * dd)
+        v = x[_IV] - (R[1] * dn + R[4] * de + R[7] * dd)
+        w = x[_IW] - (R[2] * dn + R[5] * de + R[8] * dd)
+        first = self._inputs(u, v, w, 0.5 * dt / self.substeps)
+        return (self.t_us, dt, wind), R, (u, v, w), first
+
+    def _inputs(self, u: float, v: float, w: float, half_h: float) -> tuple:
+        """A substep's attitude-dependent inputs: body accel (rotor running) and roll, pitch."""
         w0, x0, y0, z0 = self._q
-        R = quat_to_dcm(w0, x0, y0, z0)
-        u, v, w, p, q, r = x[_IU], x[_IV], x[_IW], x[_IP], x[_IQ], x[_IR]
+        x = self._x
+        p, q, r = x[_IP], x[_IQ], x[_IR]
         # Attitude inputs at the predicted mid-step attitude (second-order accurate hold).
-        Rm = quat_to_dcm(*quat_multiply_rate(w0, x0, y0, z0, p, q, r, 0.5 * h))
+        Rm = quat_to_dcm(*quat_multiply_rate(w0, x0, y0, z0, p, q, r, half_h))
         # Gravity minus trim thrust, and the transport term -omega x v_air.
         ax = G_M_S2 * Rm[6] - (q * w - r * v)
         ay = G_M_S2 * Rm[7] - (r * u - p * w)
         az = G_M_S2 * (Rm[8] - 1.0) - (p * v - q * u)
-        if not self._rotor_on:
-            az += G_M_S2  # rotor stopped: no thrust at all
         roll = math.atan2(Rm[7], Rm[8])
         pitch = -math.asin(max(-1.0, min(1.0, Rm[6])))
+        return ax, ay, az, roll, pitch
+
+    def _substep(self, M: np.ndarray, h: float, prepared: tuple | None = None) -> None:
+        x, z = self._x, self._z
+        w0, x0, y0, z0 = self._q
+        u, v, w, p, q, r = x[_IU], x[_IV], x[_IW], x[_IP], x[_IQ], x[_IR]
+        if prepared is None:
+            R = quat_to_dcm(w0, x0, y0, z0)
+            ax, ay, az, roll, pitch = self._inputs(u, v, w, 0.5 * h)
+        else:
+            R, (ax, ay, az, roll, pitch) = prepared
+        if not self._rotor_on:
+            az += G_M_S2  # rotor stopped: no thrust at all
         c = self._ctrl
         z[:] = (*x, c[0], c[1], c[2], c[3], ax, ay, az, roll, pitch)
         xn = (M @ z).tolist()

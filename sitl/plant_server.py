@@ -194,13 +194,15 @@ class VehicleEndpoint:
 
         That work overlaps the autopilot's: the truth of step ``k`` (packed
         now, it travels at the end of the next frame), the world's
-        bookkeeping and the next sample's noise (:meth:`World.settle`).
+        bookkeeping (:meth:`World.settle`) and the control-free part of the
+        next step and sample (:meth:`World.prepare`).
         """
         self.sock.sendall(self.frame)
         world = self.world
         self._truth_frame = (self.writer.message(truth_to_msg(world.truth, world.home))
                              if self.k % self.truth_every == 0 else b"")
-        world.settle((self.k + 1) * self.dt_us)
+        world.settle()
+        world.prepare(self.dt_s, (self.k + 1) * self.dt_us)
 
     def actuators(self) -> list:
         """HIL_ACTUATOR_CONTROLS messages in what the socket has now (blocks until data arrives).

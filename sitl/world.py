@@ -67,6 +67,7 @@ class World:
             battery = BatteryConfig.from_vehicle(vehicle, **(battery or {}))
         self.battery = Battery(battery, vehicle.kind)
         self._battery_due: tuple | None = None  # (controls, armed, dt_s) of a step not yet applied
+        self._prep: tuple | None = None  # ((t_us, dt_s), wind) of the prepared next step
 
     @property
     def t_us(self) -> int:
@@ -88,24 +89,48 @@ class World:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
         p = self.plant
-        t_s = (p.t_us + int(round(dt * 1e6))) * 1e-6
-        w = self.wind.wind_tuple(t_s, p.pos_ned_tuple, dt, p.airspeed_m_s)
+        prep, self._prep = self._prep, None
+        if prep is None:
+            w = self._wind_over(dt)
+        elif prep[0] == (p.t_us, dt):
+            w = prep[1]
+        else:  # its wind is drawn: stepping otherwise would change the flight
+            raise ValueError(f"World.step: prepared for a {prep[0][1]} s step at {prep[0][0]} us, "
+                             f"asked for {dt} s at {p.t_us} us")
         p.step(controls, armed, dt, w)
         # Nothing in the next sensor sample depends on the battery: its step waits for
         # settle() (the HIL server runs it while the autopilot computes) or a reading.
         self.settle()
         self._battery_due = (tuple(controls), armed, dt)
 
-    def settle(self, next_sample_us: int | None = None) -> None:
-        """Do now what does not wait for the next step's controls: the last step's battery
-        and, given ``next_sample_us``, the truth-free part of that IMU sample
-        (:meth:`SensorSuite.prepare_imu`). The flight is the same with or without it."""
+    def _wind_over(self, dt: float) -> tuple[float, float, float]:
+        p = self.plant
+        t_s = (p.t_us + int(round(dt * 1e6))) * 1e-6
+        return self.wind.wind_tuple(t_s, p.pos_ned_tuple, dt, p.airspeed_m_s)
+
+    def settle(self) -> None:
+        """Finish the last step's bookkeeping the next sensor sample does not need (the battery)."""
         due = self._battery_due
         if due is not None:
             self._battery_due = None
             self.battery.step(*due)
-        if next_sample_us is not None:
-            self.sensors.prepare_imu(next_sample_us)
+
+    def prepare(self, dt_s: float, next_sample_us: int) -> None:
+        """Do now what the next :meth:`step` of ``dt_s`` and the IMU sample at
+        ``next_sample_us`` after it need but not their controls: the wind over
+        the step, the plant's control-free part, the sample's noise. The HIL
+        server calls it while the autopilot computes; the flight is the same
+        with or without it. The next call must then be that step."""
+        dt = float(dt_s)
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+        if self._prep is None:
+            w = self._wind_over(dt)
+            self._prep = ((self.plant.t_us, dt), w)
+            plant_prepare = getattr(self.plant, "prepare", None)
+            if plant_prepare is not None:
+                plant_prepare(dt, w)
+        self.sensors.prepare_imu(next_sample_us)
 
     def coast(self, dt_s: float) -> None:
         """Carry the vehicle ``dt_s`` seconds (negative: back) along its ground velocity, dynamics,
@@ -115,6 +140,8 @@ class World:
         moving (a wing launched in flight) a frozen position under a moving GPS velocity
         would mislead its estimator, so the boot coasts instead (see sitl.fly).
         """
+        if self._prep is not None:
+            raise RuntimeError("World.coast after prepare(): the prepared step's wind is already drawn")
         v = self.plant.truth.vel_ned_m_s
         dt = float(dt_s)
         if math.isfinite(dt) and dt != 0.0 and np.any(v != 0.0):

@@ -113,3 +113,28 @@ def test_kinematics_is_the_truths_motion_as_floats_and_both_follow_each_step(nam
     ga, gb = a.sample_gps(k, w.t_us + 200_000), b.sample_gps(t, w.t_us + 200_000)
     assert (ga.lat_deg, ga.lon_deg, ga.alt_m, ga.vel_ned_m_s.tolist()) == (gb.lat_deg, gb.lon_deg, gb.alt_m,
                                                                            gb.vel_ned_m_s.tolist())
+
+
+@pytest.mark.parametrize("name", ["heli", "elevon"])
+def test_a_prepared_step_flies_as_an_unprepared_one(name):
+    v = load_vehicle(name)
+    opts = dict(start={"airborne": True}, seed=4,
+                wind={"speed_m_s": 5.0, "turbulence": "moderate", "gusts_max_m_s": 3.0})
+    lazy, early = World(v, **opts), World(v, **opts)
+    rng = np.random.default_rng(0)
+    dt_s, dt_us = 0.02, 20000
+    for k in range(1, 200):
+        u = (rng.normal(0.0, 0.05, 4) if name == "heli" else [0.1, 0.1, 0.5] + rng.normal(0.0, 0.05, 3)).tolist()
+        early.settle()
+        early.prepare(dt_s, k * dt_us)
+        for w in (lazy, early):
+            w.step(u, True, dt_s)
+        a, b = lazy.sample_sensors(k * dt_us)[0], early.sample_sensors(k * dt_us)[0]
+        assert a.gyro_body_rad_s.tolist() == b.gyro_body_rad_s.tolist() and a.baro_alt_m == b.baro_alt_m
+    assert lazy.plant.kinematics == early.plant.kinematics
+    early.prepare(dt_s, 200 * dt_us)
+    with pytest.raises(ValueError, match="prepared for a 0.02 s step"):
+        early.step(u, True, 0.01)
+    early.prepare(dt_s, 200 * dt_us)
+    with pytest.raises(RuntimeError, match="after prepare"):
+        early.coast(1.0)
