@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl.common import reject_unknown_options
-from scipy.linalg import expm, solve_continuous_lyapunov
 
 FT_PER_M = 1.0 / 0.3048
 KT_M_S = 0.514444
@@ -137,21 +136,43 @@ def dryden_sigma_length(alt_m: float, intensity: str) -> tuple[float, float, flo
 _R_GRID = 0.02  # log-spacing of the cached discretisations of the step ratio r
 
 
+def _exp_moments(r: float) -> tuple[float, float, float]:
+    """(I0, I1, I2), I_k = integral over [0, r] of tau^k e^(-2 tau)."""
+    if r < 0.1:  # the series: the closed forms below cancel to nothing for small r
+        out = []
+        for k in range(3):
+            term, total, n = r ** (k + 1), 0.0, 0
+            while True:
+                add = term / (n + k + 1)
+                total += add
+                if abs(add) < 1e-18 * abs(total):
+                    break
+                n += 1
+                term *= -2.0 * r / n
+            out.append(total)
+        return out[0], out[1], out[2]
+    e = math.exp(-2.0 * r)
+    return (1.0 - e) / 2.0, (1.0 - e * (1.0 + 2.0 * r)) / 4.0, (1.0 - e * (1.0 + 2.0 * r + 2.0 * r * r)) / 4.0
+
+
 def _second_order(r: float) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, float]]:
-    """Exact discretisation of (1 + sqrt3 s)/(1 + s)^2 driven by unit white noise, step r (in tau)."""
-    A = np.array([[0.0, 1.0], [-1.0, -2.0]])
-    BBt = np.array([[0.0, 0.0], [0.0, 1.0]])
-    C = np.array([1.0, math.sqrt(3.0)])
-    P = solve_continuous_lyapunov(A, -BBt)
-    C = C / math.sqrt(C @ P @ C)
-    van = np.zeros((4, 4))
-    van[:2, :2], van[:2, 2:], van[2:, 2:] = -A, BBt, A.T
-    E = expm(van * r)
-    Ad = E[2:, 2:].T
-    Q = Ad @ E[:2, 2:]
-    lam, vec = np.linalg.eigh(0.5 * (Q + Q.T))  # Q is tiny and near-singular for r << 1
-    L = vec * np.sqrt(np.clip(lam, 0.0, None))
-    return tuple(Ad.ravel()), tuple(L.ravel()), (float(C[0]), float(C[1]))
+    """Exact discretisation of (1 + sqrt3 s)/(1 + s)^2 driven by unit white noise, step r (in tau).
+
+    In closed form, in plain floats, so a seed gives the same turbulence to
+    the last bit (LAPACK's results depend on array alignment). With
+    A = [[0, 1], [-1, -2]] (a double pole at -1): Ad = e^(A r) =
+    e^-r [[1 + r, r], [-r, 1 - r]]; the noise covariance Q = int_0^r
+    e^(A t) B B^T e^(A^T t) dt with e^(A t) B = e^-t (t, 1 - t); L its
+    Cholesky factor; C = (1, sqrt 3) gives unit stationary variance (P = I/4).
+    """
+    e = math.exp(-r)
+    Ad = (e * (1.0 + r), e * r, -e * r, e * (1.0 - r))
+    i0, i1, i2 = _exp_moments(r)
+    q11, q12, q22 = i2, i1 - i2, i0 - 2.0 * i1 + i2
+    l11 = math.sqrt(q11)
+    l21 = q12 / l11
+    l22 = math.sqrt(max(q22 - l21 * l21, 0.0))
+    return Ad, (l11, 0.0, l21, l22), (1.0, math.sqrt(3.0))
 
 
 class WindModel:
@@ -185,9 +206,9 @@ class WindModel:
         self._rand_gust = Gust(start, lo + (hi - lo) * dur, c.gusts_max_m_s * (0.25 + 0.75 * amp), 360.0 * dirn)
 
     def _so(self, r: float):
-        # Beyond 20 tau the samples are independent: clamp (keeps Van Loan's expm finite).
+        # Beyond 20 tau the samples are independent: clamp.
         # A 2 % logarithmic grid keeps the cache small while airspeed wanders
-        # (each new step ratio would otherwise cost an expm).
+        # (each new step ratio would otherwise cost a discretisation).
         k = round(math.log(max(min(r, 20.0), 1e-6)) / _R_GRID)
         m = self._cache.get(k)
         if m is None:

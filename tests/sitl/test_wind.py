@@ -74,3 +74,24 @@ def test_bad_inputs_raise():
         WindModel().wind_ned_m_s(0.0, (0, 0, 0), 0.0)
     with pytest.raises(ValueError, match="pos_ned_m"):
         WindModel().wind_ned_m_s(0.0, (0, 0, math.nan), 0.02)
+
+
+@pytest.mark.parametrize("r", [1e-5, 1e-3, 0.05, 0.1, 0.7, 3.0, 20.0])
+@pytest.mark.filterwarnings("ignore:The occurrence of roundoff")  # quad at r = 20: an off-diagonal ~1e-15
+def test_turbulence_filter_discretisation_is_exact(r):
+    from scipy.integrate import quad
+    from scipy.linalg import expm, solve_continuous_lyapunov
+
+    from sitl.wind import _second_order
+
+    Ad, L, C = _second_order(r)
+    A = np.array([[0.0, 1.0], [-1.0, -2.0]])
+    np.testing.assert_allclose(np.reshape(Ad, (2, 2)), expm(A * r), rtol=1e-13, atol=1e-300)
+    # Q = int_0^r e^(At) B B^T e^(A^T t) dt, with e^(At) B = e^-t (t, 1 - t), by quadrature.
+    Lm = np.reshape(L, (2, 2))
+    q = [quad(lambda t, f=f: math.exp(-2.0 * t) * f(t), 0.0, r, epsabs=1e-18, epsrel=1e-12,
+              limit=200)[0]
+         for f in (lambda t: t * t, lambda t: t * (1.0 - t), lambda t: (1.0 - t) ** 2)]
+    np.testing.assert_allclose(Lm @ Lm.T, [[q[0], q[1]], [q[1], q[2]]], rtol=1e-10, atol=1e-14 * max(q))
+    P = solve_continuous_lyapunov(A, -np.diag([0.0, 1.0]))  # stationary: C gives unit variance
+    assert np.array(C) @ P @ np.array(C) == pytest.approx(1.0, rel=1e-14)
