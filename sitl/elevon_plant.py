@@ -42,8 +42,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
+from mavpilot.control import matfun
 from mavpilot.control.statespace import undiscretize
 from mavpilot.models.vehicle_file import VehicleConfig
 from sitl.common import check_dt
@@ -168,7 +168,7 @@ class ElevonPlant:
             n = self._n
             aug = np.zeros((n + 3, n + 3))
             aug[:n, :n], aug[:n, n:] = self.Ac, self.Bc
-            M = np.ascontiguousarray(expm(aug * h_s)[:n, :])
+            M = np.ascontiguousarray(matfun.expm(aug * h_s)[:n, :])
             self._disc[key] = M
         return M
 

@@ -29,8 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
+from mavpilot.control import matfun
 from mavpilot.models.vehicle_file import VehicleConfig
 from sitl.common import check_dt
 from sitl.truth import Kinematics, TruthState, euler_to_quat, quat_multiply_rate, quat_to_dcm, quat_to_euler
@@ -153,7 +153,7 @@ class HeliPlant:
             n, m = 9, self._Bext.shape[1]
             aug = np.zeros((n + m, n + m))
             aug[:n, :n], aug[:n, n:] = self._A9, self._Bext
-            E = expm(aug * h_s)
+            E = matfun.expm(aug * h_s)
             M = np.ascontiguousarray(E[:n, :])
             self._disc[key] = M
         return M

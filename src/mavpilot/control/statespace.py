@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-import scipy.linalg
+
+from mavpilot.control import matfun
 
 
 class DesignError(ValueError):
@@ -155,10 +156,7 @@ def undiscretize(Ad, Bd, dt: float) -> tuple[np.ndarray, np.ndarray]:
             "have no continuous zero-order-hold equivalent")
     aug = np.eye(n + m)
     aug[:n, :n], aug[:n, n:] = Ad, Bd
-    L = scipy.linalg.logm(aug)
-    if np.max(np.abs(np.imag(L)), initial=0.0) > 1e-8 * max(1.0, np.max(np.abs(L), initial=0.0)):
-        raise DesignError("matrix logarithm of the ZOH realisation is not real")
-    L = np.real(L) / dt
+    L = matfun.logm(aug) / dt  # real by the eigenvalue check; the same bits in every process
     return L[:n, :n], L[:n, n:]
 
 
