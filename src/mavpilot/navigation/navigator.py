@@ -13,9 +13,12 @@ commander's): :meth:`set_guided_target` (SET_POSITION_TARGET_*, MISSION_ITEM
 current=2, DO_REPOSITION via :meth:`reposition`), :meth:`set_attitude_target`,
 :meth:`takeoff`, :meth:`land` (landing point for LAND), :meth:`change_speed`,
 :meth:`start_mission` (then request AUTO), :meth:`set_home`. RTL is a mode:
-request it from the commander. Velocity and attitude targets time out after
-NAV_GUID_TMO_S of simulation time (ArduCopter's GUID_TIMEOUT): velocity
-goes to a hold at the current position, attitude to level.
+request it from the commander. GUIDED's targets are a flight task of
+their own (:class:`~mavpilot.navigation.guided.GuidedTask`), as take-off,
+landing and RTL are (:mod:`~mavpilot.navigation.flight_tasks`). Velocity and
+attitude targets time out after NAV_GUID_TMO_S of simulation time
+(ArduCopter's GUID_TIMEOUT): velocity goes to a hold at the current
+position, attitude to level.
 
 Wing: whenever the flyer guides on position, ``NavOutput.attitude.roll_rad``
 carries its bank feed-forward (:attr:`WingFlyer.roll_ff_rad`, atan(a_lat / g)),
@@ -36,9 +39,10 @@ from mavpilot.navigation.guidance import HeliFlyer, param_defs, speed_range_m_s
 from mavpilot.navigation.wing_guidance import WingFlyer
 from mavpilot.navigation.mission import Mission
 from mavpilot.navigation.flight_tasks import Climber, Lander, Returner
+from mavpilot.navigation.guided import GuidedTask
 from mavpilot.navigation.mission_exec import MissionExecutor
 from mavpilot.params import ParamStore
-from mavpilot.topics import NAN3, AttitudeSetpoint, TrajectorySetpoint, VehicleState
+from mavpilot.topics import AttitudeSetpoint, TrajectorySetpoint, VehicleState
 
 _MAX_DT_S = 0.5
 
@@ -118,11 +122,7 @@ class Navigator:
         self._land_approach: np.ndarray | None = None  # NAV_LAND's point, flown to before the descent
         self._att: AttitudeSetpoint | None = None
         self._att_us = 0
-        self._g_kind = "hold"  # hold | goto | direct | takeoff | attitude
-        self._g_pos = NAN3
-        self._g_vel = NAN3
-        self._g_yaw_rate = math.nan
-        self._g_us = 0
+        self.guided = GuidedTask(self.f, self.climber, params, self.heli)
         self._speed = math.nan  # change_speed / DO_CHANGE_SPEED (NaN: default)
         self._takeoff_alt: float | None = None
 
@@ -133,45 +133,8 @@ class Navigator:
     # -- guided API ----------------------------------------------------------
     def set_guided_target(self, pos_ned_m=None, vel_ned_m_s=None, yaw_rad: float = math.nan,
                           yaw_rate_rad_s: float = math.nan, t_us: int = 0) -> tuple[bool, str]:
-        """New guided target; NaN components (or None) are not commanded."""
-        pos = np.full(3, np.nan) if pos_ned_m is None else np.array(pos_ned_m, dtype=float).reshape(3)
-        vel = np.full(3, np.nan) if vel_ned_m_s is None else np.array(vel_ned_m_s, dtype=float).reshape(3)
-        if np.any(np.isinf(pos)) or np.any(np.isinf(vel)) or math.isinf(yaw_rad) or math.isinf(yaw_rate_rad_s):
-            return False, "guided target has infinite components"
-        has_pos, has_vel = np.isfinite(pos), np.isfinite(vel)
-        p = self.p
-        if has_pos[:2].all() and math.hypot(pos[0], pos[1]) > p["NAV_GUID_MAX_M"]:
-            return False, f"guided target {math.hypot(pos[0], pos[1]):.0f} m from home > NAV_GUID_MAX_M"
-        if has_pos[2] and not -100.0 <= -pos[2] <= p["NAV_GUID_ALT_M"]:
-            return False, f"guided target altitude {-pos[2]:.0f} m outside -100..NAV_GUID_ALT_M"
-        if self.heli and has_vel.any() and float(np.linalg.norm(np.where(has_vel, vel, 0.0))) > p["NAV_SPEED_MAX"]:
-            return False, "guided velocity above NAV_SPEED_MAX"
-        if not has_pos.any() and not has_vel.any() and not math.isfinite(yaw_rad) \
-                and not math.isfinite(yaw_rate_rad_s):
-            return False, "guided target commands nothing"
-        if not self.heli:
-            if not has_pos[:2].all() or has_vel.any():
-                return False, "the wing takes guided position targets only"
-            if not has_pos[2]:  # altitude not given: keep the one the wing is at
-                pos[2] = self._ref_point()[2]
-                has_pos = np.isfinite(pos)
-        ref = self._ref_point()
-        if has_pos.all() and not has_vel.any():
-            self._g_kind, self._g_pos, self._g_vel = "goto", pos, NAN3
-        elif not has_pos.any() and not has_vel.any():
-            self._g_kind = "goto" if self._g_kind == "goto" else "direct"
-            self._g_pos = self._g_pos if self._g_kind == "goto" else ref
-            self._g_vel = NAN3
-        else:
-            # Axes with neither position nor velocity hold where the reference is now.
-            self._g_kind = "direct"
-            self._g_pos = np.where(has_pos | has_vel, pos, ref)
-            self._g_vel = vel
-        if self.heli and math.isfinite(yaw_rad):
-            self.f.yaw_goal = float(yaw_rad)
-        self._g_yaw_rate = float(yaw_rate_rad_s)
-        self._g_us = int(t_us)
-        return True, ""
+        """New guided target (:meth:`GuidedTask.set_target`); NaN components (or None) are not commanded."""
+        return self.guided.set_target(pos_ned_m, vel_ned_m_s, yaw_rad, yaw_rate_rad_s, t_us, self._ref_point())
 
     def reposition(self, pos_ned_m, yaw_rad: float = math.nan, t_us: int = 0) -> tuple[bool, str]:
         """DO_REPOSITION / guided goto: fly to ``pos_ned_m`` (NaN components: keep current),
@@ -193,7 +156,7 @@ class Navigator:
         if self._nav == NavMode.GUIDED:
             if not self.heli:
                 return False, "the wing takes attitude targets in MANUAL only"
-            self._g_kind = "attitude"
+            self.guided.start_attitude()
         self._att, self._att_us = sp, sp.timestamp_us
         return True, ""
 
@@ -212,7 +175,7 @@ class Navigator:
         self._takeoff_alt = float(alt_above_home_m)
         if self._state is not None:
             self.climber.start(self._state, self._takeoff_alt)
-        self._g_kind = "takeoff"
+        self.guided.start_takeoff()
         return True, ""
 
     def land(self, pos_ned_m=None) -> tuple[bool, str]:
@@ -335,7 +298,7 @@ class Navigator:
         spec_nav = status.nav_mode
         pos = np.array(state.pos_ned_m, dtype=float)
         self._hold_pt = self.f.stop_point(state) if np.all(np.isfinite(pos)) else None
-        self._g_kind = "hold"
+        self.guided.enter(self._hold_pt)
         if status.mode_name != "LAND":
             self._land_pt = self._land_approach = None  # NAV_LAND's point was for a LAND entry
         if status.mode_name == "CIRCLE":
@@ -388,15 +351,17 @@ class Navigator:
                 return sp, AttitudeSetpoint(t_us, att.roll_rad, att.pitch_rad, self._heading,
                                             climb_rate_m_s=climb if math.isfinite(climb) else 0.0)
             return self.f.heading_alt(t_us, self._heading, self._alt_down), AttitudeSetpoint(t_us)
-        if nav == NavMode.GUIDED and self._g_kind == "attitude":  # closes no position loop
+        if nav == NavMode.GUIDED and self.guided.kind == "attitude":  # closes no position loop
             sp = self._guided(t_us, dt, state)  # (or, timed out, becomes a hold)
-            if self._g_kind == "attitude":
+            if self.guided.kind == "attitude":
                 return sp, self._guided_attitude(t_us)
         if not pos_ok and nav != NavMode.LAND:
             return self.f.heading_alt(t_us, self._heading, self._alt_down) if not self.heli else \
                 TrajectorySetpoint(t_us, np.array([math.nan, math.nan, self._alt_down])), AttitudeSetpoint(t_us)
         if self._hold_pt is None and pos_ok:
             self._hold_pt = self.f.stop_point(state)  # position became valid after entry
+        if self.guided.hold_pt is None:
+            self.guided.hold_pt = self._hold_pt
         if nav == NavMode.HOLD:
             return self.f.hold(t_us, dt, state, self._hold_pt, self._speed), AttitudeSetpoint(t_us)
         if nav == NavMode.GUIDED:
@@ -428,43 +393,8 @@ class Navigator:
                                 climb_rate_m_s=climb)
 
     def _guided(self, t_us: int, dt: float, state: VehicleState) -> TrajectorySetpoint:
-        kind = self._g_kind
-        if kind == "attitude":
-            if self._att is not None and (t_us - self._att_us) * 1e-6 <= self.p["NAV_GUID_TMO_S"]:
-                return TrajectorySetpoint(t_us)  # the attitude loops fly it (NavOutput.attitude_control)
-            # No new target: stop and hold here, as a velocity target's timeout does.
-            self._g_kind, self._hold_pt = "hold", self.f.stop_point(state)
-            self.f.reset(state)
-            kind = "hold"
-        timed_out = (t_us - self._g_us) * 1e-6 > self.p["NAV_GUID_TMO_S"]
-        if kind == "takeoff":
-            sp = self.climber.step(t_us, dt, state)
-            if self.climber.complete:
-                self._g_kind, self._hold_pt = "hold", np.array(self.climber.point)
-            return sp
-        if kind == "goto":
-            if not self.heli and self.f.reached(state, self._g_pos, self.p["NAV_WP_RAD_M"]):
-                self._g_kind, self._hold_pt = "hold", np.array(self._g_pos)  # arrive, then loiter
-            return self.f.goto(t_us, dt, state, self._g_pos, self._speed)
-        if kind == "direct":
-            has_vel = np.isfinite(self._g_vel)
-            if has_vel.any() and timed_out:
-                # Velocity not refreshed: stop and hold here (ArduCopter GUID_TIMEOUT).
-                self._g_kind, self._hold_pt = "hold", self.f.stop_point(state)
-                return self.f.hold(t_us, dt, state, self._hold_pt, self._speed)
-            pos = np.array(self._g_pos)
-            if has_vel.any():
-                # The reference follows the vehicle so a timeout holds where it is (bumpless).
-                self.f.ref.reset(state.pos_ned_m)
-            if math.isfinite(self._g_yaw_rate) and not timed_out:
-                self.f.yaw_goal = math.nan
-                self.f.yaw_sp += self._g_yaw_rate * dt
-            sp = TrajectorySetpoint(t_us, pos, np.array(self._g_vel), self.f.yaw_sp,
-                                    self._g_yaw_rate if not timed_out else math.nan)
-            if not has_vel.any():
-                self.f.ref.reset(np.where(np.isfinite(pos), pos, state.pos_ned_m))
-            return sp
-        return self.f.hold(t_us, dt, state, self._hold_pt, self._speed)
+        fresh = self._att is not None and (t_us - self._att_us) * 1e-6 <= self.p["NAV_GUID_TMO_S"]
+        return self.guided.step(t_us, dt, state, fresh, self._speed)
 
     def _output(self, t_us: int, sp_att, status: CommanderStatus) -> NavOutput:
         sp, att = sp_att
@@ -475,7 +405,7 @@ class Navigator:
             or (nav == NavMode.RTL and self.returner.phase == Returner.LAND)
             or (mission and self.exec.landing))
         landed = landing and self.lander.landed and self._land_approach is None
-        climbing = (nav == NavMode.TAKEOFF or (nav == NavMode.GUIDED and self._g_kind == "takeoff")
+        climbing = (nav == NavMode.TAKEOFF or (nav == NavMode.GUIDED and self.guided.kind == "takeoff")
                     or (mission and self.exec.taking_off))
         taking_off = bool(status.armed and climbing and not self.climber.complete)
         done, self.climber.just_completed = self.climber.just_completed, False
@@ -485,4 +415,4 @@ class Navigator:
             mission_state=self.exec.mission_state(), reached=tuple(self.exec.reached) if mission else (),
             landed=bool(landed), landing=bool(landing and not landed), taking_off=taking_off,
             takeoff_complete=done, mode_request=mode_req,
-            attitude_control=bool(nav == NavMode.GUIDED and self._g_kind == "attitude"))
+            attitude_control=bool(nav == NavMode.GUIDED and self.guided.kind == "attitude"))
