@@ -65,3 +65,22 @@ def test_main_refuses_a_bad_spec_with_exit_2_and_says_why(tmp_path, capsys, text
 def test_main_says_which_file_is_missing(tmp_path, capsys):
     assert H.main(["--spec", str(tmp_path / "nope.json")]) == 2
     assert "nope.json" in capsys.readouterr().err
+
+
+def test_a_members_params_file_applies_what_it_can_and_names_what_it_ignored(tmp_path, capsys):
+    import socket
+
+    path = tmp_path / "p.parm"
+    path.write_text("HCAS_KV_XY -0.05\nNO_SUCH_PARAM 1\n")
+    a, b = socket.socketpair()
+
+    class Sim(H.SocketIO):
+        sock, address = a, "socketpair"
+
+    v = H.build_vehicle({**GOOD, "outs": []}, str(path), None, None, lambda _addr: Sim())
+    try:
+        assert v.ap.params["HCAS_KV_XY"] == -0.05
+        assert "sysid 1" in capsys.readouterr().err.split("ignored NO_SUCH_PARAM")[0]
+    finally:
+        v.close()
+        b.close()

@@ -296,7 +296,9 @@ def build_vehicle(member: dict, params_file: str | None, tlog_dir: str | None, s
     except ValueError as exc:
         raise CliError(f"sysid {sysid}: {exc}") from None
     if params_file:
-        params.load(params_file, strict=False)
+        ignored = params.load(params_file, strict=False)
+        if ignored:  # as a single autopilot says it (mavpilot.process)
+            print(f"autopilot: sysid {sysid}: {params_file}: ignored {', '.join(ignored)}", file=sys.stderr)
     sim = sim_factory(member["sim"])
     tag = f"sysid{sysid}_"
     return HostedVehicle(ap, sim, list(member.get("outs", [])), sysid, tlog_dir, signing_key, tag,
