@@ -259,13 +259,14 @@ def test_guided_attitude_target_flies_on_the_attitude_loops_then_times_out_to_a_
     assert r.nav.set_attitude_target(sp) == (True, "")
     r.run(0.3)
     # THEN the commander closes only the attitude loops (and the baro climb) and the law gets
-    # the attitude with its thrust as a climb rate: 0.75 = half NAV_CLIMB_M_S up
+    # the attitude with its thrust as a climb rate: 0.75 is half way from the deadband's edge
+    # (0.55) to full stick, so (0.5 - 0.1) / 0.9 of NAV_CLIMB_M_S up
     assert r.out.attitude_control and r.status.mode_name == "GUIDED"
     cm = r.status.control_mode
     assert cm.attitude and not cm.velocity and not cm.position and cm.altitude
     att = r.out.attitude
     assert (att.roll_rad, att.yaw_rad) == (math.radians(10), 0.3)
-    assert att.climb_rate_m_s == pytest.approx(0.5 * r.p["NAV_CLIMB_M_S"])
+    assert att.climb_rate_m_s == pytest.approx(0.4 / 0.9 * r.p["NAV_CLIMB_M_S"])
     # WHEN no new target comes for NAV_GUID_TMO_S, THEN it holds position again
     r.run(r.p["NAV_GUID_TMO_S"] + 0.5)
     assert not r.out.attitude_control and r.status.control_mode.position
@@ -450,3 +451,13 @@ def test_wing_attitude_setpoint_carries_the_bank_feed_forward_in_position_modes_
     r.mode("FBWB")
     r.run(1.0)
     assert r.out.attitude.roll_rad == 0.0
+
+
+def test_the_thrust_stick_holds_in_its_deadband_and_climbs_from_zero_at_its_edge():
+    from mavpilot.navigation.navigator import _thrust_to_climb
+
+    assert math.isnan(_thrust_to_climb(0.5, 2.0)) and math.isnan(_thrust_to_climb(0.549, 2.0))
+    assert _thrust_to_climb(0.5501, 2.0) == pytest.approx(0.0, abs=1e-3)  # no step at the edge
+    assert _thrust_to_climb(0.4499, 2.0) == pytest.approx(0.0, abs=1e-3)
+    assert (_thrust_to_climb(1.0, 2.0), _thrust_to_climb(0.0, 2.0)) == (2.0, -2.0)
+    assert _thrust_to_climb(7.0, 2.0) == 2.0  # clipped to the stick's range

@@ -52,11 +52,13 @@ _THRUST_DEADBAND = 0.05  # around mid-stick, like ArduCopter's THR_DZ: hold the 
 
 def _thrust_to_climb(thrust: float, climb_max_m_s: float) -> float:
     """A throttle-stick thrust in 0..1 as an up rate (m/s): 0 / 1 sink / climb at the max;
-    NaN (hold the altitude) within the deadband around 0.5."""
+    NaN (hold the altitude) within the deadband around 0.5. Outside it the rate starts
+    from zero at the deadband's edge (ArduCopter rescales so), with no step."""
     stick = 2.0 * min(max(thrust, 0.0), 1.0) - 1.0
-    if abs(stick) <= 2.0 * _THRUST_DEADBAND:
+    dz = 2.0 * _THRUST_DEADBAND
+    if abs(stick) <= dz:
         return math.nan
-    return stick * climb_max_m_s
+    return math.copysign(abs(stick) - dz, stick) / (1.0 - dz) * climb_max_m_s
 
 
 @dataclass(frozen=True, slots=True)
