@@ -48,13 +48,13 @@ from mavpilot.control.statespace import undiscretize
 from mavpilot.models.vehicle_file import VehicleConfig
 from sitl.common import check_dt
 from sitl.elevon_model import INPUTS, OUTPUTS, assemble_discrete
-from sitl.truth import Kinematics, TruthState, euler_to_quat
+from sitl.truth import Kinematics, TruthCache, TruthState, euler_to_quat
 
 G_M_S2 = 9.81
 D2R = math.pi / 180.0
 
 
-class ElevonPlant:
+class ElevonPlant(TruthCache):
     """Identified elevon wing at trim + turn/airspeed/altitude kinematics + touchdown.
 
     Parameters
@@ -315,21 +315,6 @@ class ElevonPlant:
     def altitude_m(self) -> float:
         """Height above home (m)."""
         return self._h0 + self._y[4] + self._h_extra
-
-    @property
-    def truth(self) -> TruthState:
-        """The current :class:`~sitl.truth.TruthState` (built on demand, cached per step)."""
-        if self._truth is None:
-            self._truth = TruthState.from_kinematics(self.kinematics, self._wind, self.on_ground,
-                                                     self.crashed, self.crash_reason)
-        return self._truth
-
-    @property
-    def kinematics(self) -> Kinematics:
-        """The current :class:`~sitl.truth.Kinematics` (what the sensors read; cached per step)."""
-        if self._kin is None:
-            self._kin = self._build_kinematics()
-        return self._kin
 
     def _build_kinematics(self) -> Kinematics:
         y = self._y

@@ -33,7 +33,8 @@ import numpy as np
 from mavpilot.control import matfun
 from mavpilot.models.vehicle_file import VehicleConfig
 from sitl.common import check_dt
-from sitl.truth import Kinematics, TruthState, euler_to_quat, quat_multiply_rate, quat_to_dcm, quat_to_euler
+from sitl.truth import (Kinematics, TruthCache, TruthState, euler_to_quat, quat_multiply_rate, quat_to_dcm,
+                        quat_to_euler)
 
 G_M_S2 = 9.81
 STATE_NAMES = ("u", "v", "p", "q", "phi", "theta", "a_s", "b_s", "w", "r", "r_fb")
@@ -47,7 +48,7 @@ _MAX_AIRSPEED_M_S = 30.0
 _DEFAULT_MAX_TILT_DEG = 30.0  # used only when the vehicle file has no [ground].max_touchdown_tilt_deg
 
 
-class HeliPlant:
+class HeliPlant(TruthCache):
     """Linear hover dynamics + nonlinear kinematics + ground contact.
 
     Parameters
@@ -332,21 +333,6 @@ class HeliPlant:
         x = self._x
         return np.array([x[_IU], x[_IV], x[_IP], x[_IQ], roll, pitch,
                          x[_IAS], x[_IBS], x[_IW], x[_IR], x[_IRFB]])
-
-    @property
-    def truth(self) -> TruthState:
-        """The current :class:`~sitl.truth.TruthState` (built on demand, cached per step)."""
-        if self._truth is None:
-            self._truth = TruthState.from_kinematics(self.kinematics, self._wind, self.on_ground,
-                                                     self.crashed, self.crash_reason)
-        return self._truth
-
-    @property
-    def kinematics(self) -> Kinematics:
-        """The current :class:`~sitl.truth.Kinematics` (what the sensors read; cached per step)."""
-        if self._kin is None:
-            self._kin = self._build_kinematics()
-        return self._kin
 
     def _build_kinematics(self) -> Kinematics:
         x, (qw, qx, qy, qz) = self._x, self._q

@@ -15,6 +15,7 @@ import numpy as np
 
 __all__ = [
     "Kinematics",
+    "TruthCache",
     "TruthState",
     "euler_to_quat",
     "quat_to_dcm",
@@ -91,6 +92,30 @@ class Kinematics:
     rate_body_rad_s: tuple[float, float, float]
     accel_body_m_s2: tuple[float, float, float]
     airspeed_m_s: float
+
+
+class TruthCache:
+    """What a plant shares: ``truth`` and ``kinematics`` built on demand and cached per step.
+
+    The plant sets ``_truth`` and ``_kin`` to None whenever its state changes
+    and provides ``_build_kinematics()``, ``_wind``, ``on_ground``, ``crashed``
+    and ``crash_reason``.
+    """
+
+    @property
+    def truth(self) -> TruthState:
+        """The current :class:`TruthState` (built on demand, cached per step)."""
+        if self._truth is None:
+            self._truth = TruthState.from_kinematics(self.kinematics, self._wind, self.on_ground,
+                                                     self.crashed, self.crash_reason)
+        return self._truth
+
+    @property
+    def kinematics(self) -> Kinematics:
+        """The current :class:`Kinematics` (what the sensors read; cached per step)."""
+        if self._kin is None:
+            self._kin = self._build_kinematics()
+        return self._kin
 
 
 def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
