@@ -74,13 +74,15 @@ def test_heli_guided_takeoff_targets_params_mission_land(sitl_factory):
     # Attitude target (GUIDED angle control): a streamed 6 deg of roll is flown at about the
     # same altitude; once NAV_GUID_TMO_S (3 s) passes without one, it brakes and holds.
     q = (math.cos(math.radians(3)), math.sin(math.radians(3)), 0.0, 0.0)
+    _, e_level, _ = truth(m)
     rolls = []
     for _ in range(10):  # SIM_STATE at 5 Hz: 2 s of sim time
         m.mav.set_attitude_target_send(0, m.target_system, m.target_component, 0b111, q, 0, 0, 0, 0.5)
         rolls.append(math.degrees(ex.recv(m, ("SIM_STATE",), 10).roll))
     assert min(rolls[-4:]) > 4.5, rolls
     _, e_rolled, alt = truth(m)
-    assert e_rolled > 1.0 and abs(alt - 10.0) < 1.5, (e_rolled, alt)  # rolled right: went east
+    # Rolled right: went east, ~1 m in the ~1.5 s at full bank (hovering drifts < 0.3 m).
+    assert e_rolled - e_level > 0.6 and abs(alt - 10.0) < 1.5, (e_level, e_rolled, alt)
     for _ in range(100):  # 20 s
         ex.recv(m, ("SIM_STATE",), 10)
     (n0, e0, _), _ = truth(m), [ex.recv(m, ("SIM_STATE",), 10) for _ in range(9)]
