@@ -50,3 +50,18 @@ def test_the_wing_plants_continuous_model_is_the_same_bits_in_every_process():
     hashes = {subprocess.run([sys.executable, "-c", _HASH], capture_output=True, text=True, check=True).stdout
               for _ in range(4)}
     assert len(hashes) == 1, hashes
+
+
+def test_a_matrix_too_large_is_refused_not_looped_on():
+    with pytest.raises(ValueError, match="too large"):
+        matfun.expm([[1e308, 1e308], [0.0, 0.0]])
+
+
+def test_a_logm_that_does_not_converge_is_a_design_error_of_undiscretize():
+    from mavpilot.control.statespace import DesignError, undiscretize
+
+    # Complex poles right next to the negative real axis: the square roots never approach I.
+    a = np.poly([-0.3 + 1e-6j, -0.3 - 1e-6j]).real
+    Ad = np.array([[-a[1], -a[2]], [1.0, 0.0]])
+    with pytest.raises(DesignError, match="zero-order-hold"):
+        undiscretize(Ad, np.array([[1.0], [0.0]]), 0.02)

@@ -6,12 +6,17 @@ from run to run, and a seed two flights that parted in the last digits (the
 wing plant's continuous model, found by hashing flights in fresh processes).
 These are for the small matrices of a plant's (un)discretisation, computed
 once per model and step size: Python's float arithmetic in a fixed order
-is reproducible where the kernels are not. Both agree with scipy to ~1e-13.
+is reproducible where the kernels are not. Both agree with scipy to ~1e-13
+on well-conditioned matrices (the plants'); logm's square roots invert
+explicitly, so an ill-conditioned matrix (condition ~1e10) loses digits
+(~1e-7). Failures raise ValueError.
 
 Lists of lists inside, numpy arrays in and out.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -64,6 +69,8 @@ def expm(M) -> np.ndarray:
     rows = _square(M, "expm")
     n = len(rows)
     norm, squarings = _norm1(rows), 0
+    if not math.isfinite(norm):
+        raise ValueError("expm: the matrix is too large (its row sums overflow)")
     while norm > 0.5:  # the Taylor terms then shrink at least as 0.5^k / k!
         norm *= 0.5
         squarings += 1

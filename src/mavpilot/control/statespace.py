@@ -156,7 +156,10 @@ def undiscretize(Ad, Bd, dt: float) -> tuple[np.ndarray, np.ndarray]:
             "have no continuous zero-order-hold equivalent")
     aug = np.eye(n + m)
     aug[:n, :n], aug[:n, n:] = Ad, Bd
-    L = matfun.logm(aug) / dt  # real by the eigenvalue check; the same bits in every process
+    try:
+        L = matfun.logm(aug) / dt  # real by the eigenvalue check; the same bits in every process
+    except ValueError as exc:  # e.g. poles next to the negative real axis: no convergence
+        raise DesignError(f"no continuous zero-order-hold equivalent: {exc}") from None
     return L[:n, :n], L[:n, n:]
 
 
