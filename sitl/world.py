@@ -67,7 +67,7 @@ class World:
             battery = BatteryConfig.from_vehicle(vehicle, **(battery or {}))
         self.battery = Battery(battery, vehicle.kind)
         self._battery_due: tuple | None = None  # (controls, armed, dt_s) of a step not yet applied
-        self._prep: tuple | None = None  # ((t_us, dt_s), wind) of the prepared next step
+        self._prep: tuple | None = None  # (_wind_key, wind) of the prepared next step
 
     @property
     def t_us(self) -> int:
@@ -89,14 +89,15 @@ class World:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
         p = self.plant
-        prep, self._prep = self._prep, None
+        prep = self._prep
         if prep is None:
             w = self._wind_over(dt)
-        elif prep[0] == (p.t_us, dt):
+        elif prep[0] == self._wind_key(dt):
             w = prep[1]
-        else:  # its wind is drawn: stepping otherwise would change the flight
-            raise ValueError(f"World.step: prepared for a {prep[0][1]} s step at {prep[0][0]} us, "
-                             f"asked for {dt} s at {p.t_us} us")
+        else:  # its wind is drawn (and kept): stepping otherwise would change the flight
+            raise ValueError(f"World.step: prepared for a {prep[0][1]} s step at {prep[0][0]} us from "
+                             f"the state then; asked for {dt} s at {p.t_us} us (or the vehicle moved since)")
+        self._prep = None
         p.step(controls, armed, dt, w)
         # Nothing in the next sensor sample depends on the battery: its step waits for
         # settle() (the HIL server runs it while the autopilot computes) or a reading.
@@ -107,6 +108,11 @@ class World:
         p = self.plant
         t_s = (p.t_us + int(round(dt * 1e6))) * 1e-6
         return self.wind.wind_tuple(t_s, p.pos_ned_tuple, dt, p.airspeed_m_s)
+
+    def _wind_key(self, dt: float) -> tuple:
+        """What the wind over a step of ``dt`` depends on (a prepared one must match it)."""
+        p = self.plant
+        return p.t_us, dt, p.pos_ned_tuple, p.airspeed_m_s
 
     def settle(self) -> None:
         """Finish the last step's bookkeeping the next sensor sample does not need (the battery)."""
@@ -126,7 +132,7 @@ class World:
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
         if self._prep is None:
             w = self._wind_over(dt)
-            self._prep = ((self.plant.t_us, dt), w)
+            self._prep = (self._wind_key(dt), w)
             plant_prepare = getattr(self.plant, "prepare", None)
             if plant_prepare is not None:
                 plant_prepare(dt, w)

@@ -132,9 +132,20 @@ def test_a_prepared_step_flies_as_an_unprepared_one(name):
         a, b = lazy.sample_sensors(k * dt_us)[0], early.sample_sensors(k * dt_us)[0]
         assert a.gyro_body_rad_s.tolist() == b.gyro_body_rad_s.tolist() and a.baro_alt_m == b.baro_alt_m
     assert lazy.plant.kinematics == early.plant.kinematics
+    # A step other than the prepared one is refused and the prepared wind kept for the right one.
     early.prepare(dt_s, 200 * dt_us)
     with pytest.raises(ValueError, match="prepared for a 0.02 s step"):
         early.step(u, True, 0.01)
-    early.prepare(dt_s, 200 * dt_us)
+    early.prepare(dt_s, 200 * dt_us)  # already prepared: draws nothing
+    for w in (lazy, early):
+        w.step(u, True, dt_s)
+    assert lazy.plant.kinematics == early.plant.kinematics
+    a, b = lazy.sample_sensors(200 * dt_us)[0], early.sample_sensors(200 * dt_us)[0]
+    assert a.gyro_body_rad_s.tolist() == b.gyro_body_rad_s.tolist()
+    # So is a step after the vehicle moved (its wind was drawn where it was), and a coast.
+    early.prepare(dt_s, 201 * dt_us)
+    early.plant.translate_ned(1.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="moved since"):
+        early.step(u, True, dt_s)
     with pytest.raises(RuntimeError, match="after prepare"):
         early.coast(1.0)
