@@ -87,7 +87,7 @@ class VehicleEndpoint:
         self.listener: socket.socket | None = None
         self.k = 0  # steps done
         self.frame = b""  # the packed messages of step k, ready to send
-        self._truth_frame = b""  # HIL_STATE_QUATERNION of the last step sent, for the next frame
+        self._truth_msg = None  # HIL_STATE_QUATERNION of the last step sent, for the next frame
         self.controls = None  # latest actuator fields (free-run)
         self.unplug_requested = False  # set by the plant's SIGUSR1 (serial: simulated unplug)
         self.replug_requested = False  # SIGUSR2
@@ -185,22 +185,23 @@ class VehicleEndpoint:
             b = world.battery_reading()
             parts.append(w.message(hil.battery_to_msg(b.voltage_v, b.current_a, b.remaining_frac)))
         parts.append(w.sensor(imu))
-        if self._truth_frame:
-            parts.append(self._truth_frame)
+        if self._truth_msg is not None:  # packed last, so the link's sequence numbers stay in order
+            parts.append(w.message(self._truth_msg))
+            self._truth_msg = None
         self.frame = b"".join(parts)
 
     def send(self) -> None:
         """Send step ``k``'s frame, then do what the next frame needs but this one did not.
 
-        That work overlaps the autopilot's: the truth of step ``k`` (packed
+        That work overlaps the autopilot's: the truth of step ``k`` (built
         now, it travels at the end of the next frame), the world's
         bookkeeping (:meth:`World.settle`) and the control-free part of the
         next step and sample (:meth:`World.prepare`).
         """
         self.sock.sendall(self.frame)
         world = self.world
-        self._truth_frame = (self.writer.message(truth_to_msg(world.truth, world.home))
-                             if self.k % self.truth_every == 0 else b"")
+        if self.k % self.truth_every == 0:
+            self._truth_msg = truth_to_msg(world.truth, world.home)
         world.settle()
         world.prepare(self.dt_s, (self.k + 1) * self.dt_us)
 

@@ -31,6 +31,7 @@ class _FakeAutopilot:
         self.n_act = n_act
         self.sensors, self.gps, self.truth, self.battery = [], 0, 0, []
         self.truth_us = []  # (time_usec of the truth, of the sensor sample it came with)
+        self.seqs = []  # MAVLink sequence number of every message from the plant, in arrival order
         self.reads = []  # message ids of each read
         from pymavlink.dialects.v20 import ardupilotmega as m
         self.sock.sendall(self.w.message(m.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3)))
@@ -42,6 +43,7 @@ class _FakeAutopilot:
                 return
             msgs = self.r.feed(data)
             self.reads.append([mid for mid, _ in msgs])
+            self.seqs.extend(f.get_seq() for _, f in msgs)
             for mid, f in msgs:
                 if mid == hil.HIL_SENSOR_ID:
                     s = hil.msg_to_sensor(f)
@@ -84,7 +86,10 @@ def test_each_step_sends_gps_and_battery_before_the_sensor_sample_and_last_steps
             assert set(ids[:k]) <= {hil.HIL_GPS_ID, hil.BATTERY_STATUS_ID}
             assert ids[k + 1:] in ([], [115])  # HIL_STATE_QUATERNION (truth) last
         assert any(ids[-1] == 115 for ids in steps) and any(ids[0] == hil.HIL_GPS_ID for ids in steps)
-        # The truth is packed after its own frame went out, so it rides on the next one.
+        # The truth is built after its own frame went out, so it rides on the next one, packed
+        # last: the link's sequence numbers stay in order (readers count gaps as losses).
+        seqs = [seq for seq in ap.seqs]
+        assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:])), seqs[:20]
         dt_us = ap.sensors[1][0]  # the first sample is at t = 0
         assert ap.truth_us and all(t_sensor - t_truth == dt_us for t_truth, t_sensor in ap.truth_us)
 
