@@ -59,6 +59,10 @@ def test_the_wing_takes_positions_only_and_keeps_its_altitude():
     assert "position targets only" in g.set_target(None, [5.0, 0.0, 0.0], NAN, NAN, 0, REF)[1]
     assert g.set_target([500.0, 0.0, NAN], None, NAN, NAN, 0, REF)[0] and g.kind == "goto"
     assert g._pos.tolist() == [500.0, 0.0, REF[2]]
+    # Without an altitude estimate there is none to keep (it used to become a 'direct'
+    # target, which the wing's flyer cannot fly).
+    ok, why = g.set_target([500.0, 0.0, NAN], None, NAN, NAN, 0, np.array([0.0, 0.0, NAN]))
+    assert not ok and "altitude" in why and g.kind == "goto"
 
 
 def test_a_stale_velocity_or_attitude_target_becomes_a_hold():

@@ -71,6 +71,8 @@ class GuidedTask:
             if not has_pos[:2].all() or has_vel.any():
                 return False, "the wing takes guided position targets only"
             if not has_pos[2]:  # altitude not given: keep the one the wing is at
+                if not math.isfinite(float(ref_ned_m[2])):
+                    return False, "no altitude estimate to keep: give the target's altitude"
                 pos[2] = ref_ned_m[2]
                 has_pos = np.isfinite(pos)
         if has_pos.all() and not has_vel.any():
