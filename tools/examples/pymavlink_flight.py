@@ -199,8 +199,10 @@ def fly_mission(m, side_m: float = 30.0, alt_m: float = 15.0) -> None:
 def tune(m, name: str, value: float) -> None:
     """Set a gain while flying; the vehicle echoes the value it now uses."""
     m.param_set_send(name, value, MAV.MAV_PARAM_TYPE_REAL32)
+    # The echo comes within a tick; the timeout is for what this client has not read yet: at
+    # a high speedup the backlog on a link can hold tens of seconds of vehicle time.
     msg = wait_until(m, lambda msg: msg.get_type() == "PARAM_VALUE" and msg.param_id == name,
-                     f"PARAM_VALUE {name}", 10)
+                     f"PARAM_VALUE {name}", 60)
     print(f"{name} = {msg.param_value:g}")
 
 
