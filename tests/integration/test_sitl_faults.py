@@ -66,9 +66,11 @@ def test_low_battery_from_the_plant_triggers_rtl_and_shows_in_sys_status(sitl_fa
 
 def test_gps_glitch_in_sitl_holds_within_10_m(sitl_factory):
     # 30 s of jumps, 40-100 m, from t = 60 s: the take-off (GUIDED once the pre-arm checks pass,
-    # then the seed's slow climb) takes 20-45 s of sim time depending on how fast this client answers.
+    # then the seed's slow climb) takes 20-45 s of sim time depending on how fast this client
+    # answers. Paced at 20x, a slow client's answers cost seconds of sim time, not the tens
+    # they cost flat out on a busy host (a CI run saw the take-off end at 92 s).
     glitches = ["60:60:10:10", "70:100:25:10", "80:40:-20:10"]
-    s = sitl_factory("heli", *sum((["--gps-glitch", g] for g in glitches), []), speedup=0)
+    s = sitl_factory("heli", *sum((["--gps-glitch", g] for g in glitches), []), speedup=20)
     m = connect_tcp(s)
     home = _home(m)
     ex.tune(m, "EST_GLITCH_T", 40.0)  # ride through the whole 30 s glitch (see docs/failsafes.md)
