@@ -43,8 +43,9 @@ def _statustext(m, prefix: str, timeout_s: float):
 
 def test_low_battery_from_the_plant_triggers_rtl_and_shows_in_sys_status(sitl_factory):
     # 32 %: ~95 s of hover before the 20 % threshold, so the failsafe cannot fire during the
-    # take-off (~40 s with the seed's vertical loop), before this test listens for it.
-    s = sitl_factory("heli", "--battery-start", "0.32", speedup=0)
+    # take-off (~40 s with the seed's vertical loop), before this test listens for it. Paced
+    # at 20x: flat out, a slow client's take-off could outlast that budget (see the glitch test).
+    s = sitl_factory("heli", "--battery-start", "0.32", speedup=20)
     m = connect_tcp(s)
     home = _home(m)
     b = ex.recv(m, ("BATTERY_STATUS",), 10)
