@@ -41,15 +41,24 @@ def connect(address: str = "udpin:0.0.0.0:14550"):
 
 
 def wait_until(m, predicate, what: str, timeout_s: float = 60.0):
-    """Read messages until ``predicate(msg)`` holds (vehicle-time timeout)."""
+    """Read messages until ``predicate(msg)`` holds; ``timeout_s`` is vehicle time.
+
+    It counts from the first message after this client has read all that was
+    queued: at a high speedup a busy client can be seconds of vehicle time
+    behind, and the answer to a request sits after that backlog.
+    """
     start = None
+    live = False
     wall_deadline = time.monotonic() + max(timeout_s, 120.0)
     while time.monotonic() < wall_deadline:
-        msg = m.recv_match(blocking=True, timeout=0.5)
+        msg = m.recv_match(blocking=False)
         if msg is None:
-            continue
+            live = True  # caught up: what comes next is current
+            msg = m.recv_match(blocking=True, timeout=0.5)
+            if msg is None:
+                continue
         boot_ms = getattr(msg, "time_boot_ms", None)
-        if boot_ms is not None:
+        if boot_ms is not None and live:
             start = boot_ms if start is None else start
             if (boot_ms - start) / 1000.0 > timeout_s:
                 break
