@@ -17,6 +17,7 @@ from mavpilot.models.vehicle_file import VehicleConfig
 from mavpilot.navigation.geodesy import DEFAULT_HOME, GeoOrigin
 from mavpilot.topics import GpsSample, SensorSample
 from sitl.battery import Battery, BatteryConfig, BatteryReading
+from sitl.common import check_dt
 from sitl.elevon_plant import ElevonPlant
 from sitl.heli_plant import HeliPlant
 from sitl.sensors import SensorConfig, SensorSuite
@@ -85,9 +86,7 @@ class World:
         The wind is evaluated at the end of the step (time and position at
         its start) and held over it.
         """
-        dt = float(dt_s)
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+        dt = check_dt(dt_s)
         p = self.plant
         prep = self._prep
         if prep is None:
@@ -127,9 +126,7 @@ class World:
         the step, the plant's control-free part, the sample's noise. The HIL
         server calls it while the autopilot computes; the flight is the same
         with or without it. The next call must then be that step."""
-        dt = float(dt_s)
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+        dt = check_dt(dt_s)
         if self._prep is None:
             w = self._wind_over(dt)
             self._prep = (self._wind_key(dt), w)
