@@ -195,8 +195,7 @@ class SensorSuite:
         """Gyro, accel, mag, baro (and pitot) sample at ``t_us`` from ``truth``."""
         c = self.config
         t_us = int(t_us)
-        if self._pre is None or self._pre[0] != t_us:
-            self.prepare_imu(t_us)
+        self.prepare_imu(t_us)  # nothing to do when the server prepared this time already
         _, gn, an, mm, bn0, sn = self._pre
         self._pre = None
         b, lim = self.gyro_bias_rad_s, c.gyro_range_rad_s
