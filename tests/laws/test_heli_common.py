@@ -100,4 +100,3 @@ def test_ned_to_body_is_the_transpose_of_the_body_attitude(euler):
     R = hc.ned_to_body_dcm(euler)
     np.testing.assert_allclose(np.reshape(R, (3, 3)), body_to_ned.T, atol=1e-15)
     np.testing.assert_allclose(hc.rotate(R, v), body_to_ned.T @ v, atol=1e-14)
-    assert hc.ned_to_body(euler, v) == hc.rotate(R, v)

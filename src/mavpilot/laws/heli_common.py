@@ -118,10 +118,6 @@ def rotate(R, vec) -> tuple[float, float, float]:
             R[6] * n + R[7] * e + R[8] * d)
 
 
-def ned_to_body(euler, vec) -> tuple[float, float, float]:
-    """Rotate an NED vector into the body frame (3-2-1 Euler angles, rad)."""
-    return rotate(ned_to_body_dcm(euler), vec)
-
 
 def read_state(state) -> tuple[list, list, list, list]:
     """(euler, rates, vel_ned, pos_ned) as float lists; ValueError on a bad valid field.
