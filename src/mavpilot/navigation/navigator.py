@@ -329,11 +329,12 @@ class Navigator:
                                 float(state.euler_rad[2]))
         return sp, AttitudeSetpoint(t_us)
 
+    def _attitude_fresh(self, t_us: int) -> bool:
+        """An attitude target came within NAV_GUID_TMO_S."""
+        return self._att is not None and (t_us - self._att_us) * 1e-6 <= self.p["NAV_GUID_TMO_S"]
+
     def _attitude_sp(self, t_us: int) -> AttitudeSetpoint:
-        a = self._att
-        if a is None or (t_us - self._att_us) * 1e-6 > self.p["NAV_GUID_TMO_S"]:
-            return AttitudeSetpoint(t_us)
-        return a
+        return self._att if self._attitude_fresh(t_us) else AttitudeSetpoint(t_us)
 
     def _run(self, t_us: int, dt: float, state: VehicleState, status: CommanderStatus, pos_ok: bool):
         nav = status.nav_mode
@@ -395,8 +396,7 @@ class Navigator:
                                 climb_rate_m_s=climb)
 
     def _guided(self, t_us: int, dt: float, state: VehicleState) -> TrajectorySetpoint:
-        fresh = self._att is not None and (t_us - self._att_us) * 1e-6 <= self.p["NAV_GUID_TMO_S"]
-        return self.guided.step(t_us, dt, state, fresh, self._speed)
+        return self.guided.step(t_us, dt, state, self._attitude_fresh(t_us), self._speed)
 
     def _output(self, t_us: int, sp_att, status: CommanderStatus) -> NavOutput:
         sp, att = sp_att
